@@ -1133,6 +1133,16 @@ class BSPComparison:
         v, n = _argmax_abs(vals[quantity], names)
         return abs(v), n
 
+    def as_rows(self) -> list[dict]:
+        """One row per segment (mass in kg, COM distance in mm, differences in %) and a last row
+        with the mass sums: the chapter's captioned table (:func:`gaitlib.results.table`)."""
+        rows = [{"segment": r.name, "mass ours (kg)": r.mass_ours_kg, "mass table (kg)": r.mass_table_kg,
+                 "Δm (%)": 100 * r.mass_rel, "ΔCOM (mm)": 1000 * r.com_abs_m, "max ΔI (%)": 100 * r.inertia_rel_max}
+                for r in self.rows]
+        rows.append({"segment": "sum", "mass ours (kg)": self.mass_sum_ours_kg,
+                     "mass table (kg)": self.mass_sum_table_kg, "Δm (%)": "", "ΔCOM (mm)": "", "max ΔI (%)": ""})
+        return rows
+
     def as_text(self, *, digits: int = 3) -> str:
         """Rounded side-by-side table (for nbval-stable chapter output)."""
         lines = [f"{'segment':<12}{'m ours':>9}{'m table':>9}{'dm %':>8}{'dCOM mm':>9}{'dI max %':>10}"]

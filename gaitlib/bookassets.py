@@ -22,7 +22,8 @@ import shutil
 import sys
 from pathlib import Path
 
-__all__ = ["check_math_rendering", "copy_mathjax", "find_remote_assets", "refresh_notebook"]
+__all__ = ["check_math_rendering", "copy_mathjax", "document_order", "find_remote_assets", "refresh_notebook",
+           "renumber_tables"]
 
 _REMOTE = re.compile(
     r"""<(?P<tag>script|link|img|iframe)\b[^>]*?\b(?P<attr>src|href)\s*=\s*["'](?P<url>(?:https?:)?//[^"']+)["'][^>]*>""",
@@ -189,6 +190,70 @@ if __name__ == "__main__":
     sys.exit(main())
 
 
+# ----------------------------------------------------------------- book-wide table numbers
+#: The caption number of a :class:`gaitlib.results.Table` in its HTML output.
+_TABLE_NUMBER = re.compile(r'(<div class="gaitlib-table"[^>]*>.*?<caption[^>]*><strong>Table )(\d+)(:</strong>)', re.S)
+
+
+def renumber_tables(html: str, start: int) -> tuple[str, int]:
+    """Number the captioned results tables in ``html`` ``start + 1, start + 2, …`` in the order
+    they appear; return the new text and how many there were.
+
+    A chapter's kernel numbers its tables from 1 (it cannot know the chapters before it); the
+    book numbers figures across all chapters (Sphinx ``numfig``), so the extension renumbers the
+    tables the same way: "Table 17" in chapter 4 follows the 16 tables of chapters 1–3."""
+    count = 0
+
+    def repl(m: re.Match) -> str:
+        nonlocal count
+        count += 1
+        return f"{m.group(1)}{start + count}{m.group(3)}"
+
+    return _TABLE_NUMBER.sub(repl, html), count
+
+
+def document_order(toctree_includes: dict[str, list[str]], root: str) -> list[str]:
+    """Documents in reading order: depth-first through the toctrees from ``root``."""
+    order: list[str] = []
+
+    def visit(doc: str) -> None:
+        if doc in order:
+            return
+        order.append(doc)
+        for child in toctree_includes.get(doc, []):
+            visit(child)
+
+    visit(root)
+    return order
+
+
+def _raw_html_nodes(doctree):
+    from docutils import nodes
+
+    return [n for n in doctree.findall(nodes.raw) if "html" in n.get("format", "").split()]
+
+
+def _renumber_doctree_tables(app, doctree, docname: str) -> None:
+    """``doctree-resolved`` hook: book-wide numbers for the chapters' results tables."""
+    from docutils import nodes
+
+    env = app.env
+    order = document_order(env.toctree_includes, app.config.root_doc)
+    if docname not in order:
+        return
+    start = 0
+    for previous in order[:order.index(docname)]:
+        tree = env.get_doctree(previous)
+        start += sum(renumber_tables(n.astext(), 0)[1] for n in _raw_html_nodes(tree))
+        # captioned MyST/Sphinx tables (the introduction's scorecard), which numfig numbers
+        start += sum(1 for t in tree.findall(nodes.table) if t.children and isinstance(t.children[0], nodes.title))
+    for node in _raw_html_nodes(doctree):
+        text, count = renumber_tables(node.astext(), start)
+        if count:
+            node.replace_self(nodes.raw(text, text, format=node.get("format"), classes=node.get("classes", [])))
+            start += count
+
+
 # ----------------------------------------------------------------- bibliography labels
 def author_year_label(entry) -> str:
     """The label of a pybtex entry as the chapters cite it: "Vaughan et al. 1992",
@@ -215,7 +280,8 @@ def author_year_label(entry) -> str:
 
 
 def setup(app):  # Sphinx extension hook (book/_config.yml: sphinx.extra_extensions)
-    """Register the ``authoryear`` bibliography style: the plain style with author–year labels."""
+    """Register the ``authoryear`` bibliography style (the plain style with author–year labels)
+    and the book-wide numbering of the chapters' results tables (:func:`renumber_tables`)."""
     from pybtex.plugin import register_plugin
     from pybtex.style.formatting.plain import Style as Plain
     from pybtex.style.labels import BaseLabelStyle
@@ -230,4 +296,5 @@ def setup(app):  # Sphinx extension hook (book/_config.yml: sphinx.extra_extensi
 
     register_plugin("pybtex.style.labels", "authoryear", AuthorYearLabels, force=True)
     register_plugin("pybtex.style.formatting", "authoryear", AuthorYearStyle, force=True)
+    app.connect("doctree-resolved", _renumber_doctree_tables)
     return {"parallel_read_safe": True}

@@ -91,8 +91,10 @@ class Table:
     """A results table for a chapter: HTML with a numbered caption in the book (wraps instead of
     being cut at the page edge), the same rounded text as :func:`format_table` for nbval.
 
-    Numbers count up from 1 in each kernel (one kernel per chapter, cells run in order), so a
-    caption reads "Table 3: …"; name the thesis table it mirrors in the caption text.
+    Numbers count up from 1 in each kernel (one kernel per chapter, cells run in order); the
+    book renumbers them across chapters, as it does figures
+    (:func:`gaitlib.bookassets.renumber_tables`). Name the thesis table a table mirrors in its
+    caption text.
     """
 
     def __init__(self, rows: list[dict], columns: list[str] | None = None, *, caption: str, digits: int = 2,
@@ -116,7 +118,9 @@ class Table:
     def _repr_html_(self) -> str:
         from html import escape
 
-        head = "".join(f"<th>{escape(str(self.headers.get(c, c)))}</th>" for c in self.columns)
+        # a column without an explicit header shows its key with spaces for underscores, so
+        # that long headers can wrap
+        head = "".join(f"<th>{escape(str(self.headers.get(c, str(c).replace('_', ' '))))}</th>" for c in self.columns)
         body = "".join("<tr>" + "".join(f"<td>{escape(self._cell(r.get(c, '')))}</td>" for c in self.columns) + "</tr>"
                        for r in self.rows)
         return (f'<div class="gaitlib-table" style="overflow-x:auto"><table class="table">'

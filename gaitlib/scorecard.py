@@ -249,8 +249,8 @@ def intro_table(sc: Mapping) -> str:
              "* - claim (thesis source)", "  - thesis", "  - ours", "  - data", "  - verdict"]
     for r in sc["rows"]:
         unit = f" {r['unit']}" if r["unit"] and r["thesis"] is not None else ""
-        if r["than"]:
-            ours = "; ".join(f"{_fmt(a)} < {_fmt(b)}" for a, b in zip(r["ours"], r["than"]))
+        if r["than"]:  # an ordering over many pairs: how many hold (the pairs are in chapter 07)
+            ours = r["detail"].split(" (")[0]
         else:
             ours = (", ".join(_fmt(x) for x in r["ours"]) or "—") + (unit if r["ours"] else "")
         chapter = r["chapter"]

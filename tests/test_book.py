@@ -52,3 +52,63 @@ def test_every_plotting_call_shows_a_figure(path):
     missing = [i for i, c in enumerate(_cells(path))
                if displayed_figures(c) < plotting_calls("".join(c["source"]))]
     assert not missing, f"{path.name}: code cells {missing} build a figure that is never displayed"
+
+
+#: A separator row of :func:`gaitlib.results.format_table` ("-----  ----"): a monospace text table.
+_TEXT_TABLE = re.compile(r"^ *-{2,}(?: {2,}-{2,})+ *$", re.M)
+_HIDDEN = {"hide-input", "remove-input", "hide-cell", "remove-cell"}
+
+
+def printed_text_tables(cell: dict) -> int:
+    """Text tables a reader sees in a cell's printed output (cells removed from the page do not count)."""
+    if {"remove-cell", "remove-output"} & set(cell.get("metadata", {}).get("tags", [])):
+        return 0
+    return sum(len(_TEXT_TABLE.findall("".join(o.get("text", "")))) for o in cell.get("outputs", [])
+               if o.get("output_type") == "stream")
+
+
+def printed_json(cell: dict) -> bool:
+    """A cell a reader sees that prints a JSON object (a results dump)."""
+    if {"remove-cell", "remove-output"} & set(cell.get("metadata", {}).get("tags", [])):
+        return False
+    return any(re.search(r'^\{\n +"', "".join(o.get("text", "")), re.M) for o in cell.get("outputs", [])
+               if o.get("output_type") == "stream")
+
+
+def raw_latex(markdown: str) -> list[str]:
+    """TeX commands or sub/superscript braces outside ``$…$``/``$$…$$`` and code spans."""
+    text = re.sub(r"\$\$.*?\$\$|\$[^$]*\$|```.*?```|`[^`]*`|\{math\}`[^`]*`", "", markdown, flags=re.S)
+    text = re.sub(r"^\s*\\begin\{.*?\\end\{[^}]*\}", "", text, flags=re.S | re.M)
+    return re.findall(r"\\(?:frac|mathbf|boldsymbol|sum|int|alpha|beta|omega|theta|cdot|dot)\b|[_^]\{", text)
+
+
+def test_book_checks_discriminate():
+    shown = {"metadata": {}, "outputs": [{"output_type": "stream", "text": "  a  b\n---  --\n  1  2\n"}]}
+    removed = {"metadata": {"tags": ["remove-cell"]}, "outputs": shown["outputs"]}
+    assert printed_text_tables(shown) == 1 and printed_text_tables(removed) == 0
+    dump = {"metadata": {}, "outputs": [{"output_type": "stream", "text": 'data.json\n{\n "a": 1\n}\n'}]}
+    assert printed_json(dump) and not printed_json(shown)
+    assert raw_latex("the rate $e^{4/9}$ and `x_{1}`") == []
+    assert raw_latex("the rate e^{4/9} and t_{p} = \\frac{2}{3}") == ["^{", "_{", "\\frac"]
+
+
+@pytest.mark.parametrize("path", CHAPTERS, ids=lambda p: p.stem)
+def test_code_is_hidden_and_tables_are_captioned(path):
+    cells = _cells(path)
+    visible = [i for i, c in enumerate(cells) if not _HIDDEN & set(c["metadata"].get("tags", []))]
+    assert not visible, f"{path.name}: code cells {visible} show their code (tag them hide-input or remove-input)"
+    text_tables = [i for i, c in enumerate(cells) if printed_text_tables(c)]
+    assert not text_tables, f"{path.name}: code cells {text_tables} print a monospace table (use gaitlib.results.table)"
+    dumps = [i for i, c in enumerate(cells) if printed_json(c)]
+    assert not dumps, f"{path.name}: code cells {dumps} show a JSON dump (tag the headline cell remove-cell)"
+
+
+@pytest.mark.parametrize("path", CHAPTERS + [ROOT / "book" / "intro.md"], ids=lambda p: p.stem)
+def test_no_raw_latex_in_prose(path):
+    if path.suffix == ".md":
+        texts = [path.read_text(encoding="utf-8")]
+    else:
+        nb = json.loads(path.read_text(encoding="utf-8"))
+        texts = ["".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "markdown"]
+    bad = [hit for t in texts for hit in raw_latex(t)]
+    assert not bad, f"{path.name}: TeX outside math: {bad[:5]}"

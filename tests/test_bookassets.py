@@ -48,3 +48,18 @@ def test_math_check_catches_a_missing_mathjax_component(tmp_path):
     assert len(problems) == 1 and "could not load" in problems[0]
     bookassets.copy_mathjax(tmp_path / "mj")
     assert bookassets.check_math_rendering(tmp_path) == []
+
+
+def test_tables_are_numbered_across_the_book():
+    from gaitlib.bookassets import document_order, renumber_tables
+    from gaitlib.results import Table
+
+    html = Table([{"a": 1.0}], caption="first", number=1)._repr_html_() + "<p>Table 1 of the thesis</p>" \
+        + Table([{"a": 2.0}], caption="second", number=2)._repr_html_()
+    out, n = renumber_tables(html, 16)
+    assert n == 2
+    assert "<strong>Table 17:</strong> first" in out and "<strong>Table 18:</strong> second" in out
+    assert "<p>Table 1 of the thesis</p>" in out  # prose is left alone
+    assert renumber_tables("<p>no table</p>", 5) == ("<p>no table</p>", 0)
+    toc = {"intro": ["ch1", "ch2"], "ch1": ["ch1a"], "ch2": []}
+    assert document_order(toc, "intro") == ["intro", "ch1", "ch1a", "ch2"]
