@@ -43,9 +43,11 @@ __all__ = [
     "detect_events_foot_velocity",
     "detect_events_hybrid",
     "detect_events_plates",
+    "detect_foot_off_toe",
     "PlateContact",
     "plate_contacts",
     "plate_feet",
+    "sacrum_markers",
     "strides",
     "timing_error_summary",
 ]
@@ -74,6 +76,29 @@ def foot_markers(trial: Trial) -> dict[str, tuple[str, str]]:
     if set(feet) != set(SIDES):
         raise EventError(f"{trial.path}: no protocol's heel/toe markers are in the file; pass feet=")
     return feet
+
+
+def sacrum_markers(trial: Trial) -> tuple[str, ...] | None:
+    """Labels whose mean is the sacrum (the ``posterior`` markers of the protocol's
+    ``[lab_frame]`` table: the PSIS pair or SACR), from the protocol detected in the trial's
+    labels, else from the first shipped protocol whose posterior markers the file has; None
+    when no protocol's are present."""
+    from gaitlib.protocol import ProtocolError, available_protocols, detect_protocol, load_protocol
+
+    try:
+        resolved = detect_protocol(trial.labels, path=str(trial.path))
+        roles = resolved.protocol.lab_frame_labels(resolved.label_of)
+        if roles is not None:
+            return tuple(roles["posterior"])
+    except ProtocolError:
+        pass
+    for name in available_protocols():
+        protocol = load_protocol(name)
+        label_of = protocol.markerset.resolve_labels(trial.labels)
+        for alt in protocol.lab_frame.get("posterior", ()):
+            if all(m in label_of for m in alt):
+                return tuple(label_of[m] for m in alt)
+    return None
 
 
 def _foot_centre(trial: Trial, side: str, feet: FootMarkers | None = None) -> np.ndarray:
@@ -188,9 +213,11 @@ def detect_events_hybrid(
     window_s: float = 0.03,
     search_s: float = 0.1,
     shared_factor: float = 1.2,
+    foot_off: str = "toe",
 ) -> list[GaitEvent]:
-    """Foot strike and foot off from the plates where they see one foot, from kinematics where
-    a plate is shared.
+    """Foot strike from the plates where they see one foot, from kinematics where a plate is
+    shared; foot off from the toe's motion relative to the sacrum (or, with
+    ``foot_off="unload"``, where the plate unloads).
 
     1. Plate contacts (:func:`plate_contacts`) longer than ``shared_factor`` × the median
        complete contact (one not cut by the recording) carry both feet at once (a foot across
@@ -207,6 +234,16 @@ def detect_events_hybrid(
     4. A kinematic event with no crossing within ``search_s`` is added, bias-corrected, where
        a plate carries both feet at its time (the plates cannot see it); elsewhere the plates
        saw no such event and it is dropped.
+
+    5. ``foot_off="toe"`` (default): every foot off is replaced by the toe-off criterion of
+       Zeni et al. (2008) (:func:`detect_foot_off_toe`), with or without plates. A plate
+       still reads 40–120 N when the toe leaves the ground (the foot rolls off the toe over
+       several frames), so a force threshold places foot off later than "the instant the
+       toe leaves the ground" (the stored events' definition), by 19 ms on average on the
+       real trial at 20 N. ``foot_off="unload"`` keeps the crossings of steps 1–4: the
+       instant the plate stops carrying the foot, which is what the force sharing between
+       the feet needs (:func:`gaitlib.pipeline.refine_events_with_plates`). A file without
+       sacrum markers falls back to ``"unload"``.
 
     ``window_s`` is about six robust standard deviations (1.4826 × median absolute
     deviation: 4.3 ms for strikes, 5.1 ms for offs on the real trial) of the bias-corrected
@@ -228,13 +265,34 @@ def detect_events_hybrid(
         Agreement window and search window (s) of steps 2–4.
     shared_factor : float
         A contact longer than this many median contacts carries both feet.
+    foot_off : {"toe", "unload"}
+        Foot-off criterion (step 5).
 
     Returns
     -------
     list of GaitEvent
-        Sorted by time. Without loaded plates, the kinematic events unchanged.
+        Sorted by time. Without loaded plates, the foot-velocity events (with the toe-off
+        foot offs unless ``foot_off="unload"``).
+
+    References
+    ----------
+    Zeni JA, Richards JG, Higginson JS (2008). Gait & Posture 27(4):710–714.
     """
+    if foot_off not in ("toe", "unload"):
+        raise EventError(f"foot_off={foot_off!r}: use 'toe' or 'unload'")
     feet = feet or foot_markers(trial)
+    sacrum = sacrum_markers(trial) if foot_off == "toe" else None
+    events = _hybrid_unload(trial, threshold_N=threshold_N, min_contact_s=min_contact_s, feet=feet,
+                            window_s=window_s, search_s=search_s, shared_factor=shared_factor)
+    if sacrum is None:
+        return events
+    toe_offs = detect_foot_off_toe(trial, feet=feet, sacrum=sacrum)
+    return sorted([e for e in events if e.kind != "foot_off"] + toe_offs, key=lambda e: (e.time_s, e.side))
+
+
+def _hybrid_unload(trial: Trial, *, threshold_N: float, min_contact_s: float, feet: FootMarkers,
+                   window_s: float, search_s: float, shared_factor: float) -> list[GaitEvent]:
+    """Steps 1–4 of :func:`detect_events_hybrid`: foot offs where the plates unload."""
     kinematic = detect_events_foot_velocity(trial, feet=feet)
     if not trial.plates or not any(np.nanmax(p.force_N[:, 2], initial=0.0) > threshold_N for p in trial.plates):
         return kinematic
@@ -284,6 +342,75 @@ def detect_events_hybrid(
                 t_an[c.first] <= k.time_s <= t_an[c.last] for c in shared):
             out.append(k)
     return sorted(set(out), key=lambda e: (e.time_s, e.side))
+
+
+def detect_foot_off_toe(
+    trial: Trial,
+    *,
+    cutoff_hz: float = 7.0,
+    feet: FootMarkers | None = None,
+    sacrum: Sequence[str] | None = None,
+    min_stride_s: float = 0.7,
+) -> list[GaitEvent]:
+    """Foot off by the coordinate-based criterion of Zeni et al. (2008): the instant the toe
+    marker is furthest behind the sacrum along the direction of walking (lab X).
+
+    During stance the toe moves backward relative to the pelvis (on a treadmill it rides the
+    belt); it starts to move forward as it leaves the ground, so foot off is the minimum of
+    ``x_toe − x_sacrum``. The difference is independent of the frame it is measured in, so
+    the same criterion serves treadmill and overground walking. Both coordinates are
+    low-pass filtered first (4th-order zero-lag Butterworth, ``cutoff_hz``, the cut-off of
+    the foot-velocity algorithm); minima are at least ``min_stride_s`` apart with a
+    prominence of a quarter of the signal's range, refined to sub-frame by a parabola.
+
+    Parameters
+    ----------
+    trial : Trial
+    cutoff_hz : float
+        Low-pass cut-off (Hz).
+    feet : mapping, optional
+        ``{side: (heel label, toe label)}``; default from the trial's protocol.
+    sacrum : sequence of str, optional
+        Labels whose mean is the sacrum; default :func:`sacrum_markers`.
+    min_stride_s : float
+        Shortest stride (s).
+
+    Returns
+    -------
+    list of GaitEvent
+        Foot offs sorted by time; empty for a trial shorter than ``min_stride_s``.
+
+    Raises
+    ------
+    EventError
+        No sacrum markers given or found in the file.
+
+    References
+    ----------
+    Zeni JA, Richards JG, Higginson JS (2008). Two simple methods for determining gait events
+    during treadmill and overground walking using kinematic data. Gait & Posture
+    27(4):710–714.
+    """
+    rate = trial.marker_rate_hz
+    distance = max(1, int(min_stride_s * rate))
+    if trial.n_frames < max(distance, 16):
+        return []
+    feet = feet or foot_markers(trial)
+    sacrum = tuple(sacrum) if sacrum else sacrum_markers(trial)
+    if not sacrum:
+        raise EventError(f"{trial.path}: no sacrum markers (a protocol's [lab_frame] posterior markers) "
+                         "for the toe-off criterion; pass sacrum=")
+    pelvis = trial.markers(list(sacrum))
+    x_sacrum = np.mean([pelvis[label][:, 0] for label in sacrum], axis=0)
+    t = trial.time_s
+    events: list[GaitEvent] = []
+    for side in SIDES:
+        toe = trial.markers([feet[side][1]])[feet[side][1]]
+        x = lowpass(toe[:, 0] - x_sacrum, cutoff_hz, rate)
+        span = np.nanmax(x) - np.nanmin(x)
+        minima, _ = find_peaks(-x, distance=distance, prominence=0.25 * span)
+        events += [_event(trial, _refine(t, -x, int(i)), side, "foot_off") for i in minima]
+    return sorted(events, key=lambda e: e.time_s)
 
 
 def plate_feet(trial: Trial) -> dict[int, str]:
@@ -352,12 +479,40 @@ def detect_events_foot_velocity(
         # off the recording may end mid-swing, so there both troughs must be present.
         starts = np.concatenate([[0], peaks])
         ends = np.concatenate([peaks, [len(vz)]])
+        censored = _censored_trough(vz, troughs, peaks, 0.10 * span)
+        if censored is not None:
+            troughs = np.append(troughs, censored)
         for k, (a, b) in enumerate(zip(starts, ends)):
             inside = troughs[(troughs > a) & (troughs < b)]
             trailing = k == len(peaks) and len(peaks) > 0
             if len(inside) >= (2 if trailing else 1):
                 events.append(_event(trial, _refine(t, -vz, int(inside[-1])), side, "foot_strike"))
     return sorted(events, key=lambda e: e.time_s)
+
+
+def _censored_trough(vz: np.ndarray, troughs: np.ndarray, peaks: np.ndarray, min_prominence: float) -> int | None:
+    """The landing trough of a recording that ends during the landing, or None.
+
+    A trough's prominence (:func:`scipy.signal.find_peaks`) is measured against the lower of
+    its two bases; when the recording ends before the foot settles into the stance plateau
+    (vertical velocity back to about zero), the right base is the last sample and the
+    trough is rejected though the landing is there. The last local minimum after the last
+    accepted trough and the last foot off counts as a trough when the velocity only rises
+    from it to the end of the recording (its right side is censored, not shallow) and its
+    left prominence — the rise back to the highest velocity since the previous extremum —
+    passes ``min_prominence``.
+    """
+    start = int(max(troughs.max(initial=0), peaks.max(initial=0)))
+    if start == 0 or start >= len(vz) - 2:
+        return None
+    tail = vz[start:]
+    minima = np.flatnonzero((tail[1:-1] < tail[:-2]) & (tail[1:-1] <= tail[2:])) + 1
+    if minima.size == 0:
+        return None
+    i = int(minima[-1])
+    if np.any(tail[i:] < tail[i]) or tail[:i].max() - tail[i] < min_prominence:
+        return None
+    return start + i
 
 
 def _refine(t: np.ndarray, y: np.ndarray, i: int) -> float:

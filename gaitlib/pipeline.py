@@ -223,7 +223,7 @@ def refine_events_with_plates(trial: Trial, *, window_s: float = 0.06) -> tuple:
     there makes each foot's wrench jump by up to 80 N, and a "single support" that begins
     while the other foot still pushes puts that push on the stance ankle.
     """
-    detected = gevents.detect_events_hybrid(trial)
+    detected = gevents.detect_events_hybrid(trial, foot_off="unload")
     matched, unmatched = [], []
     for e in trial.events:
         cands = [d for d in detected if d.side == e.side and d.kind == e.kind and abs(d.time_s - e.time_s) <= window_s]

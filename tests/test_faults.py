@@ -439,18 +439,31 @@ def test_events_of_a_trial_without_plates_or_feet_markers(trial):
 
 # --- events where a foot lands across two plates ----------------------------------------
 
-def test_hybrid_detector_misses_no_stored_event_but_the_last(trial):
+def test_hybrid_detector_misses_no_stored_event(trial):
     """The plate detector misses 10 of the 43 stored events (its worst match 106 ms off); the
-    hybrid detector only the last foot strike, 80 ms before the recording ends (the
-    landing is not complete in the foot velocity), and its strikes are within 18 ms."""
+    hybrid detector none, the last foot strike 80 ms before the recording ends included, and
+    every event is within 20 ms of the stored one (issue #13's target)."""
     rows = events.compare_events(events.detect_events_hybrid(trial), trial.events)
     summ = events.timing_error_summary(rows)
-    missed = [r for r in rows if not np.isfinite(r["error_ms"])]
-    assert summ["n_missed"] == 1 and missed[0]["time_s"] > trial.time_s[-1] - 0.1
-    strikes = events.timing_error_summary([r for r in rows if r["kind"] == "foot_strike"])
-    assert strikes["max"] < 20.0 and strikes["mean"] < 6.0
+    assert summ["n_missed"] == 0 and summ["max"] <= 20.0
+    last = max(rows, key=lambda r: r["time_s"])
+    assert last["time_s"] > trial.time_s[-1] - 0.1 and abs(last["error_ms"]) < 10.0
     plates = events.timing_error_summary(events.compare_events(events.detect_events_plates(trial), trial.events))
     assert plates["n_missed"] == 10 and plates["max"] > 100.0
+
+
+def test_hybrid_unload_foot_offs_are_plate_crossings(trial):
+    """``foot_off="unload"`` keeps the plate-unload foot offs the force sharing needs: each
+    lies later than the toe-off of the same foot, by the 10–40 ms the foot takes to roll off
+    its toe (the plate still reads 40–120 N at the stored foot offs)."""
+    toe = [e for e in events.detect_events_hybrid(trial) if e.kind == "foot_off"]
+    unload = [e for e in events.detect_events_hybrid(trial, foot_off="unload") if e.kind == "foot_off"]
+    assert len(toe) == len(unload) == 21
+    lag = np.array([u.time_s - t.time_s for t, u in zip(toe, unload)])
+    assert [t.side for t in toe] == [u.side for u in unload]
+    assert np.all((lag > 0.0) & (lag < 0.045)) and 0.010 < np.median(lag) < 0.030
+    with pytest.raises(EventError, match="foot_off='plate'"):
+        events.detect_events_hybrid(trial, foot_off="plate")
 
 
 # --- data fetch ---------------------------------------------------------------------------
