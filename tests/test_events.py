@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -134,3 +135,128 @@ def test_no_plates_is_a_clear_error(trial):
 
     with pytest.raises(ValueError, match="no force plates"):
         ev.detect_events_plates(replace(trial, plates=()))
+
+
+# ------------------------------------------- hybrid detector on a treadmill trial of known events
+
+def _treadmill_trial(*, shared_stride: int = 2, n_strides: int = 5, stride_s: float = 1.1, stance_s: float = 0.66,
+                     end_after_strike_s: float = 0.08, rate: float = 100.0, ratio: int = 10):
+    """Two belts (left plate y > 0, right plate y < 0), feet and sacrum markers of known events.
+
+    Left foot strikes at 0.3 + k·stride_s, the right foot half a stride later; each stance
+    lasts ``stance_s``. The toe's distance ahead of the sacrum is a cosine of the stride
+    period with its minimum at foot off (Zeni's criterion exactly); the sacrum bobs at the
+    step frequency. In swing the foot centre rises 0.10 m and falls, then a second, 0.03 m
+    bump lands it 0.08 s after foot strike (the forefoot settling), so the foot-velocity
+    landing trough lies at a constant offset from foot strike. Each foot loads its plate with
+    600 N, reached by a 30 ms half-cosine ramp after foot strike and left by one before foot
+    off (20 N is crossed 3.5 ms after strike and before off). The right stance
+    ``shared_stride`` lands across the belt gap: half its load on the left plate, which then
+    carries both feet from the previous left strike to the next left foot off. The recording
+    ends ``end_after_strike_s`` after the last left strike, during its landing.
+
+    Returns the trial and its events as (time_s, side, kind), sorted.
+    """
+    half = 0.5 * stride_s
+    truth = []
+    t_end = 0.3 + n_strides * stride_s + end_after_strike_s
+    for k in range(-1, n_strides + 1):
+        for side, t0 in (("left", 0.3 + k * stride_s), ("right", 0.3 + half + k * stride_s)):
+            truth += [(t0, side, "foot_strike"), (t0 + stance_s, side, "foot_off")]
+    truth = sorted(e for e in truth if 0.0 < e[0] < t_end)
+    n = int(round(t_end * rate))
+    t = np.arange(n) / rate
+    t_an = np.arange(n * ratio) / (rate * ratio)
+    x_sacrum = 0.02 * np.sin(2 * np.pi * t / half)
+    labels = ("LHEE", "LMT2", "RHEE", "RMT2", "LPSIS", "RPSIS")
+    markers = np.zeros((n, len(labels), 3))
+    markers[:, 4] = np.column_stack([x_sacrum - 0.1, np.full(n, 0.05), np.full(n, 1.0)])
+    markers[:, 5] = np.column_stack([x_sacrum - 0.1, np.full(n, -0.05), np.full(n, 1.0)])
+    fz = {p: np.zeros(len(t_an)) for p in ("left", "right")}
+    mx = {p: np.zeros(len(t_an)) for p in ("left", "right")}
+    my = {p: np.zeros(len(t_an)) for p in ("left", "right")}
+    swing = stride_s - stance_s + 0.08
+    for j, side in enumerate(("left", "right")):
+        offs = [e[0] for e in truth if e[1] == side and e[2] == "foot_off"]
+        t_fo = offs[0] if offs else 0.3
+        x_toe = x_sacrum + 0.25 - 0.35 * np.cos(2 * np.pi * (t - t_fo) / stride_s)
+        z = np.full(n, 0.05)
+        for fo in np.arange(t_fo - 2 * stride_s, t_end, stride_s):
+            s = (t - fo) / swing
+            for a, b, h in ((0.0, 0.55, 0.10), (0.45, 1.0, 0.03)):
+                u = (s - a) / (b - a)
+                inside = (u >= 0) & (u <= 1)
+                z[inside] += 0.5 * h * (1 - np.cos(2 * np.pi * u[inside]))
+        y = 0.15 if side == "left" else -0.15
+        markers[:, 2 * j] = np.column_stack([x_toe - 0.2, np.full(n, y), z])
+        markers[:, 2 * j + 1] = np.column_stack([x_toe, np.full(n, y), z])
+        strikes = [e[0] for e in truth if e[1] == side and e[2] == "foot_strike"]
+        for k, fs in enumerate(np.arange(0.3 + (half if side == "right" else 0.0) - stride_s, t_end, stride_s)):
+            tau = t_an - fs
+            ramp = np.clip(np.minimum(tau, stance_s - tau) / 0.03, 0.0, 1.0)
+            load = 600.0 * 0.5 * (1 - np.cos(np.pi * ramp))
+            x_foot = np.interp(t_an, t, x_toe - 0.1)
+            shared = side == "right" and any(abs(fs - s_) < 1e-9 for s_ in strikes[shared_stride:shared_stride + 1])
+            parts = (("left", 0.5, 0.03), ("right", 0.5, -0.03)) if shared else ((side, 1.0, y),)
+            for plate, frac, y_cop in parts:
+                fz[plate] += frac * load
+                mx[plate] += y_cop * frac * load
+                my[plate] += -x_foot * frac * load
+            if shared:
+                inside = (t >= fs) & (t <= fs + stance_s)
+                markers[inside, 2:4, 1] = 0.0
+    plates = []
+    for k, plate in enumerate(("left", "right")):
+        y0 = 0.25 if plate == "left" else -0.25
+        corners = np.array([[1.0, y0 + 0.25, 0], [1.0, y0 - 0.25, 0], [-1.0, y0 - 0.25, 0], [-1.0, y0 + 0.25, 0]])
+        force = np.column_stack([np.zeros_like(fz[plate]), np.zeros_like(fz[plate]), fz[plate]])
+        moment = np.column_stack([mx[plate], my[plate], np.zeros_like(fz[plate])])
+        plates.append(ForcePlate(index=k, corners_m=corners, origin_m=np.zeros(3), rotation=np.eye(3),
+                                 force_N=force, moment_Nm=moment, rate_hz=rate * ratio))
+    trial = Trial(path=Path("synthetic-treadmill"), labels=labels, markers_m=markers, marker_rate_hz=rate,
+                  first_frame=0, plates=tuple(plates), analog_rate_hz=rate * ratio, subject=SubjectInfo(),
+                  events=(), lab_from_c3d=np.eye(3))
+    return trial, truth
+
+
+@pytest.mark.parametrize("shared_stride", [2, 4])
+def test_hybrid_detector_hits_known_events_with_a_shared_plate_and_an_end_strike(shared_stride):
+    """Every known event is found once, nothing else: foot strikes within 8 ms (the plates'
+    20 N is crossed 3.5–5 ms after contact; strikes on the shared plate come from the
+    foot-velocity algorithm, bias-corrected on the clean contacts), foot offs within 1 ms
+    (the toe-off criterion; the toe path is an exact cosine). The shared contact hides the
+    left foot off before and the left strike after the crossing landing. The last strike is
+    80 ms before the end (as on the real trial); with ``shared_stride=4`` it is on the shared
+    plate (as there), so only the foot-velocity landing trough, cut by the end of the
+    recording, can find it (without :func:`gaitlib.events._censored_trough` it is missed)."""
+    trial, truth = _treadmill_trial(shared_stride=shared_stride)
+    contacts = ev.contact_table(trial)
+    assert sum(c["shared"] for c in contacts) == 1
+    shared = next(c for c in contacts if c["shared"])
+    hidden = [e for e in truth if shared["start_s"] < e[0] <= shared["start_s"] + shared["duration_s"]
+              and e[1] == "left"]
+    assert [e[2] for e in hidden] == ["foot_off", "foot_strike"]
+    assert (hidden[-1] == truth[-1]) == (shared_stride == 4)
+    plate_rows = ev.compare_events(ev.detect_events_plates(trial), [GaitEvent(t, 0, s, k) for t, s, k in truth])
+    assert sum(not np.isfinite(r["error_ms"]) for r in plate_rows) >= 2  # the plates alone miss them
+
+    detected = ev.detect_events_hybrid(trial)
+    assert [(e.side, e.kind) for e in detected] == [(s, k) for _, s, k in truth]
+    err_ms = np.array([1000 * (d.time_s - t) for d, (t, _, _) in zip(detected, truth)])
+    kinds = np.array([k for _, _, k in truth])
+    assert np.abs(err_ms[kinds == "foot_strike"]).max() < 8.0
+    assert np.abs(err_ms[kinds == "foot_off"]).max() < 1.0
+    assert truth[-1][0] > trial.time_s[-1] - 0.1 and abs(err_ms[-1]) < 8.0
+
+
+def test_toe_off_criterion_needs_the_sacrum():
+    from gaitlib.errors import EventError
+
+    trial, truth = _treadmill_trial()
+    assert ev.sacrum_markers(trial) == ("LPSIS", "RPSIS")
+    no_pelvis = replace(trial, labels=trial.labels[:4] + ("X1", "X2"))
+    assert ev.sacrum_markers(no_pelvis) is None
+    with pytest.raises(EventError, match="no sacrum markers"):
+        ev.detect_foot_off_toe(no_pelvis)
+    # without a sacrum the hybrid detector keeps the plates' foot offs (foot_off="unload")
+    assert ev.detect_events_hybrid(no_pelvis) == ev.detect_events_hybrid(trial, foot_off="unload")
