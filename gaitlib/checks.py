@@ -305,9 +305,12 @@ def check_plates(plates: Sequence, *, path: object, time_s: np.ndarray, mass_kg:
 
 
 def check_lateral_medial(trial, resolved) -> None:
-    """Refuse swapped lateral/medial markers (knee epicondyles, malleoli).
+    """Refuse swapped lateral/medial markers (knee epicondyles and malleoli in HBM2 and
+    Plug-in-Gait, metatarsal heads V/I in thesis37: each protocol's ``[lateral_medial]``
+    table, whose comment says what it cannot check).
 
-    For each ``[lateral_medial]`` pair of the protocol, the lateral marker must lie further
+    For each pair of the table whose two markers the file has (Plug-in-Gait's medial markers
+    are optional: a pair without its medial marker is skipped), the lateral marker must lie further
     out than the medial one along that side's outward direction: the lab-frame ``left`` minus
     ``right`` pelvis markers for the left side, its opposite for the right. The left/right
     check of :func:`gaitlib.io.infer_lab_rotation` does the same for whole sides.

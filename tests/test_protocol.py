@@ -202,3 +202,111 @@ def test_vaughan_bsp_legs_from_the_regressions(fullbody_trial):
     ref = vaughan_lower_limb(Subject("s", 1.0, tuple(Measurement(k, k, v, "") for k, v in vals.items())), side="r")
     assert sub.bsp["thigh_r"].mass_kg == pytest.approx(ref["thigh"][0], rel=1e-12)
     assert sub.bsp["hindfoot_r"].mass_kg == pytest.approx(0.8 * ref["foot"][0], rel=1e-12)
+
+
+# --- swapped lateral/medial markers, every shipped protocol (issue #13, item 6) ------------
+
+@pytest.fixture(scope="module")
+def synthetic_walk(tmp_path_factory, trial, fullbody_trial):
+    """``synthetic_walk(protocol)``: :func:`_synthetic_markers`, made once per protocol."""
+    cache = {}
+
+    def make(protocol):
+        if protocol not in cache:
+            cache[protocol] = _synthetic_markers(tmp_path_factory.mktemp(protocol), trial, fullbody_trial, protocol)
+        return cache[protocol]
+
+    return make
+
+
+def _synthetic_markers(tmp_path, trial, fullbody_trial, protocol, *, drop=()):
+    """A short synthetic walk of ``protocol`` (:func:`gaitlib.synthetic.make_synthetic_trial`),
+    loaded back: HBM2 placed from the real trial, the Plug-in-Gait sets from the full-body
+    walk (which has the optional medial markers MEC/MMA), thesis37 from its template.
+    ``drop``: template labels left out."""
+    import warnings
+
+    from gaitlib.errors import GaitlibWarning
+    from gaitlib.io import load_trial
+    from gaitlib.synthetic import make_synthetic_trial, template_cloud
+
+    source = trial if protocol == "hbm2" else fullbody_trial
+    frame = {lab: source.marker(lab)[100] for lab in source.labels}
+    if protocol == "thesis37":
+        template = template_cloud("thesis37", frame)
+    else:
+        label_of = load_protocol(protocol).resolve(source.labels).label_of
+        template = {lab: frame[lab] for lab in label_of.values()}
+    template = {k: v for k, v in template.items() if k not in drop}
+    processing = {k: v for k, v in source.subject.processing.items() if k not in ("Bodymass", "Height")}
+    # subject and length as tests/test_synthetic.py, whose plates carry the centre of pressure
+    mass_kg, height_m = (55.3, 1.72) if protocol == "hbm2" else (85.8, 1.735)
+    syn = make_synthetic_trial(tmp_path / f"{protocol}.c3d", protocol, template, mass_kg=mass_kg, height_m=height_m,
+                               processing=processing, duration_s=1.2 if protocol == "thesis37" else 1.4,
+                               project=protocol != "thesis37", origin_depth_m=0.04)
+    with warnings.catch_warnings():  # the synthetic plates' centre-of-pressure warnings: not this test's business
+        warnings.simplefilter("ignore", GaitlibWarning)
+        return load_trial(syn.path)
+
+
+def _swap(trial, a: str, b: str):
+    from dataclasses import replace
+
+    labels = list(trial.labels)
+    i, j = labels.index(a), labels.index(b)
+    labels[i], labels[j] = b, a
+    return replace(trial, labels=tuple(labels))
+
+
+@pytest.mark.parametrize("protocol, lateral, medial", [
+    ("hbm2", "LLEK", "LMEK"),
+    ("pig_lower", "RKNE", "RMEC"),
+    ("pig_lower", "LANK", "LMMA"),
+    ("pig_full", "LKNE", "LMEC"),
+    ("pig_full", "RANK", "RMMA"),
+    ("thesis37", "RMT5", "RMT1"),
+    ("thesis37", "LMT5", "LMT1"),
+])
+def test_swapped_lateral_medial_pair_is_named_in_every_protocol(synthetic_walk, protocol, lateral, medial):
+    """A synthetic walk of each protocol passes the check as written and is refused, naming
+    both markers, once a lateral/medial pair's labels are exchanged."""
+    import warnings
+
+    from gaitlib.checks import check_lateral_medial
+    from gaitlib.errors import PlausibilityError
+
+    walk = synthetic_walk(protocol)
+    resolved = load_protocol(protocol).resolve(walk.labels)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_lateral_medial(walk, resolved)
+    swapped = _swap(walk, lateral, medial)
+    with pytest.raises(PlausibilityError, match=f"markers {lateral} and {medial} look swapped.* in 100 % of frames"):
+        check_lateral_medial(swapped, load_protocol(protocol).resolve(swapped.labels))
+
+
+def test_lateral_medial_check_is_skipped_without_medial_markers(tmp_path, trial, fullbody_trial):
+    """Plug-in-Gait without its optional medial markers, and thesis37's knees and ankles (no
+    medial marker in Table 3.3), have no pair to check: no error and no warning, even where
+    the left/right lateral markers of the knees are exchanged; the tables say why."""
+    import warnings
+
+    from gaitlib.checks import check_lateral_medial
+
+    medial = ("LMEC", "RMEC", "LMMA", "RMMA")
+    walk = _synthetic_markers(tmp_path, trial, fullbody_trial, "pig_lower", drop=medial)
+    assert not set(medial) & set(walk.labels)
+    resolved = load_protocol("pig_lower").resolve(walk.labels)
+    pairs = [p for side in resolved.protocol.lateral_medial.values() for p in side]
+    assert len(pairs) == 4 and not any(all(m in resolved.label_of for m in p) for p in pairs)
+    t37 = load_protocol("thesis37")
+    checked = {m for side in t37.lateral_medial.values() for p in side for m in p}
+    knees_ankles = {mid for mid, m in t37.markerset.markers.items() if m.segment in ("RT", "LT", "RS", "LS")}
+    assert checked and not checked & knees_ankles
+    text = (LIB / "tables" / "markersets" / "thesis37.toml").read_text(encoding="utf-8")
+    assert "no\n# medial knee or ankle marker" in text
+    assert "medial markers (MEC, MMA) are optional" in (LIB / "tables" / "markersets" / "pig_lower.toml").read_text()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_lateral_medial(walk, resolved)
+        check_lateral_medial(_swap(walk, "LKNE", "RKNE"), load_protocol("pig_lower").resolve(walk.labels))
