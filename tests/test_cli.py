@@ -1,8 +1,14 @@
 """The `gaitlib ida` command on the real trial and on bad input."""
 
 import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
+import pytest
 
 from gaitlib.cli import main
 
@@ -115,3 +121,61 @@ def test_cli_butterworth_filter_changes_little(tmp_path, fullbody_file):
     ka = np.genfromtxt(a / "joint_moments.csv", delimiter=",", names=True)["knee_r_moment_y"][20:170]
     kb = np.genfromtxt(b / "joint_moments.csv", delimiter=",", names=True)["knee_r_moment_y"][20:170]
     assert 0 < np.sqrt(np.mean((ka - kb) ** 2)) < 0.2 * np.ptp(ka)
+
+
+# --- an --out the user cannot write (issue #13) -----------------------------------------
+
+REPO = Path(__file__).resolve().parents[1]
+_DROP_DAC = ["setpriv", "--bounding-set=-dac_override,-dac_read_search", "--inh-caps=-dac_override,-dac_read_search"]
+
+
+def _unprivileged_runner(tmp_path):
+    """How to run a command that file permissions apply to: as is when not root; as root,
+    ``nobody`` if that user can start this interpreter and import this worktree's gaitlib,
+    else root without the capabilities that bypass permissions (``setpriv``: a directory
+    root owns with mode 0o555 is then read-only to it). None if neither works here."""
+    probe = [sys.executable, "-c", "import gaitlib.cli"]
+    env = {**os.environ, "PYTHONPATH": str(REPO), "PYTHONDONTWRITEBYTECODE": "1"}
+    if os.geteuid() != 0:
+        return lambda cmd: subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=tmp_path)
+    try:
+        if subprocess.run(probe, user="nobody", env=env, capture_output=True, cwd="/").returncode == 0:
+            return lambda cmd: subprocess.run(cmd, user="nobody", env=env, capture_output=True, text=True, cwd="/")
+    except (OSError, subprocess.SubprocessError):
+        pass
+    if shutil.which("setpriv") and subprocess.run(_DROP_DAC + probe, env=env, capture_output=True).returncode == 0:
+        return lambda cmd: subprocess.run(_DROP_DAC + cmd, env=env, capture_output=True, text=True, cwd=tmp_path)
+    return None
+
+
+def test_unwritable_out_is_one_line_and_exit_2(tmp_path, trial_file):
+    """An existing --out directory, and the parent of a new one, that the user may read but
+    not write (mode 0o555): `gaitlib ida` refuses before reading the trial, with one line
+    on stderr naming the directory, exit status 2, and creates nothing."""
+    run = _unprivileged_runner(tmp_path)
+    if run is None:
+        pytest.skip("no way to run the CLI without write permission here (root, no 'nobody' access, no setpriv)")
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o555)
+    try:
+        for out, says in ((locked, "the directory is not writable"), (locked / "new", "is not writable")):
+            r = run([sys.executable, "-m", "gaitlib.cli", "ida", str(trial_file), "--out", str(out)])
+            lines = r.stderr.strip().splitlines()
+            assert r.returncode == 2 and len(lines) == 1, r.stderr
+            assert lines[0].startswith(f"gaitlib ida: --out {out}: ") and says in lines[0], lines[0]
+        assert list(locked.iterdir()) == []
+    finally:
+        locked.chmod(0o755)
+
+
+def test_out_under_a_regular_file_is_one_line_and_exit_2(tmp_path, trial_file, capsys):
+    """--out's parent is a regular file (NotADirectoryError if it were created): refused
+    before the trial is read, one line naming the file, exit 2."""
+    plain = tmp_path / "plain.txt"
+    plain.write_text("not a directory")
+    for out in (plain / "o", plain / "a" / "b"):
+        assert main(["ida", str(trial_file), "--out", str(out)]) == 2
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert lines == [f"gaitlib ida: --out {out}: {plain} is not a directory"], lines
+    assert plain.read_text() == "not a directory"
