@@ -13,14 +13,28 @@ Three detectors, compared in the data chapter with the events stored in the C3D:
   unaffected by a treadmill belt (the belt moves horizontally), so the FVA needs no belt
   correction; horizontal foot speeds are, and :func:`belt_speed_m_s` estimates the belt speed
   from the stance foot so that they can be expressed relative to the belt.
-* :func:`detect_events_hybrid` — the plate threshold where a plate carries one foot, the
-  foot-velocity algorithm (its bias against the plates calibrated on those clean contacts)
-  where a plate is shared by both feet. The pipeline uses this one.
+* :func:`detect_foot_off_toe` — foot off by the coordinate criterion of Zeni et al. (2008):
+  the toe marker furthest behind the sacrum.
+* :func:`detect_events_hybrid` — foot strikes from the plate threshold where a plate carries
+  one foot and from the foot-velocity algorithm (its bias against the plates calibrated on
+  those clean contacts) where a plate is shared by both feet; foot offs from the toe-off
+  criterion (``foot_off="toe"``) or from the plates' unloading (``foot_off="unload"``, what
+  the force sharing of :mod:`gaitlib.pipeline` uses).
+
+The events stored in the treadmill C3D (Vicon Nexus 2.14; the file's ``EVENT`` group records
+no detection method, all ``GENERIC_FLAGS`` 0) lie on whole frames. Their foot strikes agree
+with the 20 N plate crossings (bias −1.4 ms); their foot offs lie 0–10 ms before Zeni's toe
+minimum in every stride while the plate still reads 40–120 N — a kinematic toe-off, not a
+force threshold. The hybrid detector is compared with them in the data chapter; nothing in
+it is fitted to them.
 
 References
 ----------
 O'Connor CM, Thorpe SK, O'Malley MJ, Vaughan CL (2007). Automatic detection of gait events
 using kinematic data. Gait & Posture 25(3):469–474.
+
+Zeni JA, Richards JG, Higginson JS (2008). Two simple methods for determining gait events
+during treadmill and overground walking using kinematic data. Gait & Posture 27(4):710–714.
 """
 
 from __future__ import annotations
