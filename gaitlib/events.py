@@ -257,7 +257,8 @@ def detect_events_hybrid(
        real trial at 20 N. ``foot_off="unload"`` keeps the crossings of steps 1–4: the
        instant the plate stops carrying the foot, which is what the force sharing between
        the feet needs (:func:`gaitlib.pipeline.refine_events_with_plates`). A file without
-       sacrum markers falls back to ``"unload"``.
+       sacrum markers, or a side whose toe or sacrum has unfilled gaps, falls back to
+       ``"unload"``.
 
     ``window_s`` is about six robust standard deviations (1.4826 × median absolute
     deviation: 4.3 ms for strikes, 5.1 ms for offs on the real trial) of the bias-corrected
@@ -301,7 +302,9 @@ def detect_events_hybrid(
     if sacrum is None:
         return events
     toe_offs = detect_foot_off_toe(trial, feet=feet, sacrum=sacrum)
-    return sorted([e for e in events if e.kind != "foot_off"] + toe_offs, key=lambda e: (e.time_s, e.side))
+    by_toe = {e.side for e in toe_offs}  # a side whose toe or sacrum has unfilled gaps keeps "unload"
+    kept = [e for e in events if e.kind != "foot_off" or e.side not in by_toe]
+    return sorted(kept + toe_offs, key=lambda e: (e.time_s, e.side))
 
 
 def _hybrid_unload(trial: Trial, *, threshold_N: float, min_contact_s: float, feet: FootMarkers,
@@ -392,7 +395,8 @@ def detect_foot_off_toe(
     Returns
     -------
     list of GaitEvent
-        Foot offs sorted by time; empty for a trial shorter than ``min_stride_s``.
+        Foot offs sorted by time; empty for a trial shorter than ``min_stride_s``, none for
+        a side whose toe or sacrum markers have unfilled gaps (NaN).
 
     Raises
     ------
@@ -420,6 +424,8 @@ def detect_foot_off_toe(
     events: list[GaitEvent] = []
     for side in SIDES:
         toe = trial.markers([feet[side][1]])[feet[side][1]]
+        if not np.isfinite(toe[:, 0] - x_sacrum).all():  # unfilled gaps: the zero-lag filter would spread them
+            continue
         x = lowpass(toe[:, 0] - x_sacrum, cutoff_hz, rate)
         span = np.nanmax(x) - np.nanmin(x)
         minima, _ = find_peaks(-x, distance=distance, prominence=0.25 * span)

@@ -260,3 +260,18 @@ def test_toe_off_criterion_needs_the_sacrum():
         ev.detect_foot_off_toe(no_pelvis)
     # without a sacrum the hybrid detector keeps the plates' foot offs (foot_off="unload")
     assert ev.detect_events_hybrid(no_pelvis) == ev.detect_events_hybrid(trial, foot_off="unload")
+
+
+def test_toe_gaps_fall_back_to_the_plate_foot_offs():
+    """A right toe with an unfilled gap (NaN): that side's foot offs are the plate-unload ones,
+    the left side's still come from the toe-off criterion."""
+    trial, truth = _treadmill_trial()
+    markers = trial.markers_m.copy()
+    markers[200:210, trial.labels.index("RMT2")] = np.nan
+    gappy = replace(trial, markers_m=markers)
+    toe = ev.detect_foot_off_toe(gappy)
+    assert toe and {e.side for e in toe} == {"left"}
+    hybrid = [e for e in ev.detect_events_hybrid(gappy) if e.kind == "foot_off"]
+    unload = [e for e in ev.detect_events_hybrid(gappy, foot_off="unload") if e.kind == "foot_off"]
+    assert [e for e in hybrid if e.side == "right"] == [e for e in unload if e.side == "right"]
+    assert [e for e in hybrid if e.side == "left"] == [e for e in toe if e.side == "left"]
