@@ -45,6 +45,7 @@ Conventions (lab axes, units, wrench signs) are those of :mod:`gaitlib`.
 from __future__ import annotations
 
 import ast
+import gc
 import math
 import time
 from dataclasses import dataclass, replace
@@ -651,6 +652,9 @@ class StreamFrame:
         ``"single_left"``, ``"single_right"``, ``"double"`` or ``"none"``.
     compute_s : float
         Wall time the push took, s.
+    cpu_s : float
+        CPU time of this thread during the push, s (the wall time less the time the
+        scheduler gave the core to other processes).
     stage_s : ndarray, shape (len(STAGES),)
         Its split over :data:`STAGES`, s.
     gn_steps : int
@@ -662,6 +666,7 @@ class StreamFrame:
     tau: np.ndarray
     phase: str
     compute_s: float
+    cpu_s: float
     stage_s: np.ndarray
     gn_steps: int
 
@@ -863,6 +868,7 @@ class StreamingIDA:
             Each plate's wrench on the subject in this frame (the mean of its analog samples
             over the frame), moment about the plate's origin, lab frame.
         """
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         markers_m = np.asarray(markers_m, float)
         if markers_m.shape != (len(self.labels), 3):
@@ -914,8 +920,8 @@ class StreamingIDA:
             tau = pin.rnea(model, data, qc, vc, ac, fext).copy()
         t5 = time.perf_counter()
         stages = np.array([t1 - t0, t2 - t1, tz - t2, t3 - tz, t4 - t3, t5 - t4])
-        return StreamFrame(frame=frame, t_s=tc, tau=tau, phase=phase, compute_s=t5 - t0, stage_s=stages,
-                           gn_steps=steps)
+        return StreamFrame(frame=frame, t_s=tc, tau=tau, phase=phase, compute_s=t5 - t0,
+                           cpu_s=time.thread_time() - c0, stage_s=stages, gn_steps=steps)
 
     def _plate_owner(self, i: int, force: list, moment: list, feet_xy: dict) -> str:
         """The foot a loaded plate carries: the one whose heel–toe segment is horizontally
@@ -973,19 +979,34 @@ class StreamingIDA:
         Returns
         -------
         dict
-            ``frame`` (m,), ``t_s`` (m,), ``tau`` (m, nv), ``compute_s`` (m,), ``stage_s``
+            ``frame`` (m,), ``t_s`` (m,), ``tau`` (m, nv), ``compute_s`` (m,), ``cpu_s`` (m,), ``stage_s``
             (m, len(STAGES)), ``gn_steps`` (m,) for every output, and ``phase`` (m,) strings.
         """
-        from tqdm import tqdm
-
         low = trial.plates_at_marker_rate()
         if [p.origin_m.tolist() for p in low] != [o.tolist() for o in self.plate_origins_m]:
             raise StreamError(f"{trial.path}: its plates are not the ones this stream was built for")
-        keys = ("frame", "t_s", "tau", "compute_s", "phase", "stage_s", "gn_steps")
+        keys = ("frame", "t_s", "tau", "compute_s", "cpu_s", "phase", "stage_s", "gn_steps")
         out: dict[str, list] = {k: [] for k in keys}
         self.reset()
-        t0 = time.perf_counter()
         n = trial.n_frames if n_frames is None else min(int(n_frames), trial.n_frames)
+        gc_was_on = gc.isenabled()
+        gc.disable()  # a collection pass mid-push is a latency spike; the loop makes no cycles
+        try:
+            self._replay_loop(trial, low, n, realtime, progress, keys, out)
+        finally:
+            if gc_was_on:
+                gc.enable()
+        result = {k: np.array(v) for k, v in out.items()}
+        result["t_s"] = result["t_s"] + trial.time_s[0]
+        return result
+
+    def _replay_loop(self, trial: Trial, low, n: int, realtime: bool, progress: bool | None, keys: tuple,
+                     out: dict[str, list]) -> None:
+        """Push the first ``n`` frames of ``trial`` (its plates ``low`` at the marker rate),
+        appending each output's ``keys`` to ``out``."""
+        from tqdm import tqdm
+
+        t0 = time.perf_counter()
         for k in tqdm(range(n), desc="stream", unit="frame", disable=None if progress is None else not progress,
                       leave=False):
             if realtime:
@@ -996,9 +1017,6 @@ class StreamingIDA:
             if res is not None:
                 for key in keys:
                     out[key].append(getattr(res, key))
-        result = {k: np.array(v) for k, v in out.items()}
-        result["t_s"] = result["t_s"] + trial.time_s[0]
-        return result
 
 
 def _segment_distance(p: tuple, a: tuple, b: tuple) -> float:
@@ -1080,9 +1098,11 @@ def offline_local_fit_torques(res, *, lag_frames: int = 5, past_frames: int | No
 
 
 def stream_report(trial: Trial, *, window_s: float = 2.0, realtime: bool = False, n_frames: int | None = None,
-                  progress: bool | None = None, offline=None, **options) -> dict:
+                  progress: bool | None = None, offline=None, same_filter: bool = True, **options) -> dict:
     """Replay a trial through a stream calibrated on its first ``window_s`` s and compare
-    it with the offline chain (:func:`gaitlib.pipeline.run_ida`, CFP) on the same frames.
+    it with the offline chain (:func:`gaitlib.pipeline.run_ida`, CFP) on the same frames —
+    as it is (SSA + splines), and with ``same_filter`` also with the stream's local fit in
+    place of SSA + splines (:func:`offline_local_fit_torques`).
 
     Parameters
     ----------
@@ -1093,10 +1113,11 @@ def stream_report(trial: Trial, *, window_s: float = 2.0, realtime: bool = False
     -------
     dict
         ``compute_ms_p50``, ``compute_ms_p99``, ``compute_ms_max`` (per push, wall time),
-        ``stage_ms_p50`` ``{stage: ms}`` (median of each stage of :data:`STAGES`),
+        ``cpu_ms_p50``, ``cpu_ms_p99`` (per push, CPU time of the thread), ``stage_ms_p50`` ``{stage: ms}`` (median of each stage of :data:`STAGES`),
         ``gn_steps_mean``, ``lag_ms`` (the algorithmic lag), ``n_frames`` (outputs compared),
         ``torque_rmse_pct_of_range`` ``{"<joint>_<axis>": %}`` (see
-        :func:`accuracy_against_offline`) and ``torque_rmse_pct_of_range_max``.
+        :func:`accuracy_against_offline`), ``torque_rmse_pct_of_range_max`` and, with
+        ``same_filter``, ``torque_rmse_pct_of_range_same_filter`` and its ``_max``.
     """
     from gaitlib.pipeline import run_ida
 
@@ -1107,11 +1128,20 @@ def stream_report(trial: Trial, *, window_s: float = 2.0, realtime: bool = False
     acc = accuracy_against_offline(out, offline.torques["cfp"], offline.model)
     c = 1000.0 * out["compute_s"]
     stages = np.median(1000.0 * out["stage_s"], axis=0)
-    return {"compute_ms_p50": float(np.percentile(c, 50)), "compute_ms_p99": float(np.percentile(c, 99)),
-            "compute_ms_max": float(c.max()), "stage_ms_p50": dict(zip(STAGES, map(float, stages))),
-            "gn_steps_mean": float(np.mean(out["gn_steps"])), "lag_ms": 1000.0 * stream.lag_s,
-            "n_frames": int(len(c)), "torque_rmse_pct_of_range": acc,
-            "torque_rmse_pct_of_range_max": max(acc.values())}
+    rep = {"compute_ms_p50": float(np.percentile(c, 50)), "compute_ms_p99": float(np.percentile(c, 99)),
+           "compute_ms_max": float(c.max()), "cpu_ms_p50": float(np.percentile(1000.0 * out["cpu_s"], 50)),
+           "cpu_ms_p99": float(np.percentile(1000.0 * out["cpu_s"], 99)),
+           "stage_ms_p50": dict(zip(STAGES, map(float, stages))),
+           "gn_steps_mean": float(np.mean(out["gn_steps"])), "lag_ms": 1000.0 * stream.lag_s,
+           "n_frames": int(len(c)), "torque_rmse_pct_of_range": acc,
+           "torque_rmse_pct_of_range_max": max(acc.values())}
+    if same_filter:
+        ref = offline_local_fit_torques(offline, lag_frames=stream.lag_frames, past_frames=stream.past_frames,
+                                        order=stream.order)
+        same = accuracy_against_offline(out, ref, offline.model)
+        rep["torque_rmse_pct_of_range_same_filter"] = same
+        rep["torque_rmse_pct_of_range_same_filter_max"] = max(same.values())
+    return rep
 
 
 # ---------------------------------------------------------------------------------- CLI
@@ -1139,16 +1169,17 @@ def run(args) -> int:
         trial = load_trial(args.trial)
         rep = stream_report(trial, window_s=args.window, realtime=not args.fast, n_frames=args.frames,
                             lag_frames=args.lag)
-    except (C3DError, StreamError, FileNotFoundError, ValueError) as exc:
+    except (C3DError, GaitlibError, FileNotFoundError, ValueError) as exc:
         print(f"gaitlib stream: {exc}", file=sys.stderr)
         return 2
     print(f"{args.trial}: {rep['n_frames']} frames streamed, lag {rep['lag_ms']:.0f} ms "
           f"({args.lag} frames at {trial.marker_rate_hz:g} Hz)")
     print(f"compute per frame: p50 {rep['compute_ms_p50']:.2f} ms, p99 {rep['compute_ms_p99']:.2f} ms, "
-          f"max {rep['compute_ms_max']:.2f} ms")
-    print("joint-torque RMSE against the offline chain, % of each component's range:")
-    acc = rep["torque_rmse_pct_of_range"]
+          f"max {rep['compute_ms_max']:.2f} ms (wall); CPU p50 {rep['cpu_ms_p50']:.2f} ms, p99 {rep['cpu_ms_p99']:.2f} ms")
+    print("joint-torque RMSE against the offline chain, % of each component's range "
+          "(SSA + splines | the stream's own local fit):")
+    acc, same = rep["torque_rmse_pct_of_range"], rep["torque_rmse_pct_of_range_same_filter"]
     joints = list(dict.fromkeys(k.rsplit("_", 1)[0] for k in acc))
     for j in joints:
-        print(f"  {j:10s} " + "  ".join(f"{ax} {acc[f'{j}_{ax}']:5.1f}" for ax in "xyz"))
+        print(f"  {j:10s} " + "  ".join(f"{ax} {acc[f'{j}_{ax}']:5.1f} | {same[f'{j}_{ax}']:4.1f}" for ax in "xyz"))
     return 0

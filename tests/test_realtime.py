@@ -4,10 +4,19 @@ IDA against the offline chain on the real trial."""
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from gaitlib import cli
-from gaitlib.realtime import StreamError, StreamingIDA, accuracy_against_offline, savitzky_golay_coefficients
+from gaitlib.realtime import (
+    StreamError,
+    StreamingIDA,
+    accuracy_against_offline,
+    cfp_two_plates_frame,
+    offline_local_fit_torques,
+    savitzky_golay_coefficients,
+    state_from_independent_frame,
+)
 
 
 @pytest.mark.parametrize("lag, past", [(5, 5), (3, 9), (0, 6)])
@@ -78,3 +87,130 @@ def test_stream_cli_prints_latency_and_accuracy(trial_file, capsys):
     out = capsys.readouterr().out
     assert "120 frames streamed, lag 50 ms" in out
     assert "p50" in out and "p99" in out and "ankle_r" in out
+
+
+# ------------------------------------------------------------ the per-frame stages, one by one
+@pytest.fixture(scope="module")
+def stream(trial, trial_ida):
+    return StreamingIDA(trial_ida.subject, trial, plate_of_side=trial_ida.plate_of_side, lag_frames=5)
+
+
+@pytest.fixture(scope="module")
+def raw_targets(trial):
+    """The offline rules on the unfiltered markers of the first 120 frames (the truth for
+    the compiled rules and the per-frame consistency)."""
+    from dataclasses import replace
+
+    from gaitlib.consistency import joint_targets
+
+    return joint_targets(replace(trial, markers_m=trial.markers_m[:120]), filter="none")[0]
+
+
+def test_compiled_rules_equal_the_offline_rules(stream, trial, raw_targets):
+    """The rules compiled to float code give the joint centres and (orthonormalised) axes of
+    :func:`gaitlib.consistency.joint_targets` (filter none), frame by frame, to rounding."""
+    rules = stream.rules
+    for k in range(0, 120, 7):
+        points, axes = rules(trial.markers_m[k])
+        np.testing.assert_allclose(points, [raw_targets.points[s][k] for s in rules.point_sources], atol=1e-12)
+        np.testing.assert_allclose(axes, [raw_targets.axes[s][k] for s in rules.axes_sources], atol=1e-12)
+
+
+def test_compiled_rules_reject_coincident_markers(stream, trial):
+    """All markers at one point: the first unit() of a zero vector is refused, naming the frame."""
+    markers = np.zeros_like(trial.markers_m[0])
+    with pytest.raises(StreamError, match=r"frame 0: rule '\w+': unit\(\) of a zero-length vector"):
+        stream.push(markers, [(np.zeros(3), np.zeros(3))] * len(trial.plates))
+    stream.reset()
+
+
+def test_missing_marker_gives_nan_targets(stream, trial, trial_ida):
+    """A gap (NaN marker) makes the targets that need it NaN, the others stay finite (the
+    consistency then gives them zero weight, as Eq. 4.1 offline)."""
+    markers = trial.markers_m[10].copy()
+    from gaitlib.consistency import resolve_protocol
+
+    markers[trial.labels.index(resolve_protocol(trial).label_of["RHEE"])] = np.nan
+    points, axes = stream.rules(markers)
+    bad = [s for s, R in zip(stream.rules.axes_sources, axes) if not np.isfinite(R).all()]
+    assert bad == ["RHF"] and np.isfinite(points).all()
+    q, _ = stream.consistency.solve(trial_ida.consistency.q[10], points, axes, min_steps=30,
+                                    step_tol=0.0)
+    assert np.isfinite(q).all()
+
+
+def test_frame_consistency_converges_to_the_batch_solve(stream, trial, raw_targets, trial_ida):
+    """Iterated to convergence, the per-frame Gauss–Newton (world Jacobians from one
+    computeJointJacobians) reaches the configuration of
+    :func:`gaitlib.consistency.solve_consistency` (per-target ``getFrameJacobian``); one step
+    from the constant-velocity prediction stays within 2e-3 (m, rad; measured 7.6e-4, a
+    fraction of the marker noise) of it."""
+    from gaitlib.consistency import solve_consistency
+
+    model = trial_ida.model
+    ref = solve_consistency(model, raw_targets, trial_ida.subject.targets).q
+    fc = stream.consistency
+    q = ref[0]
+    worst_full = worst_one = 0.0
+    for k in range(2, 120):
+        points, axes = stream.rules(trial.markers_m[k])
+        q_full, _ = fc.solve(q, points, axes, min_steps=50, step_tol=0.0)
+        worst_full = max(worst_full, np.abs(pin.difference(model, q_full, ref[k])).max())
+        pred = pin.integrate(model, ref[k - 1], pin.difference(model, ref[k - 2], ref[k - 1]))
+        q_one, steps = fc.solve(pred, points, axes, min_steps=1, step_tol=0.05)
+        assert steps == 1
+        worst_one = max(worst_one, np.abs(pin.difference(model, q_one, ref[k])).max())
+        q = q_full
+    assert worst_full < 1e-8
+    assert 1e-9 < worst_one < 2e-3  # one step is not the converged solution, but close
+
+
+def test_state_from_independent_frame_matches_the_batch_formula(trial_ida):
+    """The float one-frame map z, ż, z̈ → (q, v, a) equals
+    :func:`gaitlib.consistency.state_from_independent` (its Ṫ by central difference, error
+    O(h²)) on seeded random states."""
+    from gaitlib.consistency import state_from_independent
+
+    model = trial_ida.model
+    rng = np.random.default_rng(7)
+    nz = 3 + 3 * (model.njoints - 1)
+    z = rng.uniform(-1.2, 1.2, (12, nz))
+    zd, zdd = rng.normal(0, 2, (12, nz)), rng.normal(0, 20, (12, nz))
+    Q, V, A = state_from_independent(model, z, zd, zdd)
+    for k in range(12):
+        q, v, a = state_from_independent_frame(model, z[k], zd[k], zdd[k])
+        assert np.abs(pin.difference(model, q, Q[k])).max() < 1e-12
+        np.testing.assert_allclose(v, V[k], atol=1e-12)
+        np.testing.assert_allclose(a, A[k], atol=1e-6)
+
+
+def test_cfp_one_frame_equals_eq_4_8_over_arrays():
+    """The one-frame CFP equals :func:`gaitlib.sharing.share_cfp_two_plates` (Eq. 4.8), and
+    the two feet always add up to G̃."""
+    from gaitlib.sharing import Wrench, share_cfp_two_plates
+
+    rng = np.random.default_rng(3)
+    point = np.zeros((1, 3))
+    for t in (0.95, 1.0, 1.04, 1.12, 1.3):
+        G, P1, P2 = rng.normal(0, 100, (3, 6))
+        tr, ld = cfp_two_plates_frame(G, P1, P2, t, 1.0, 1.12)
+        w = [Wrench(x[None, :3], x[None, 3:], point) for x in (G, P1, P2)]
+        rtr, rld = share_cfp_two_plates(w[0], w[1], w[2], np.array([t]), 1.0, 1.12)
+        np.testing.assert_allclose(tr, rtr.vector[0], atol=1e-12)
+        np.testing.assert_allclose(ld, rld.vector[0], atol=1e-12)
+        np.testing.assert_allclose(tr + ld, G, atol=1e-12)
+    with pytest.raises(StreamError, match="t_t > t_h"):
+        cfp_two_plates_frame(G, P1, P2, 1.0, 1.0, 1.0)
+
+
+def test_stream_equals_the_offline_chain_with_the_same_filter(trial, trial_ida, replay):
+    """Like with like: the offline chain with the stream's local fit in place of SSA +
+    splines (:func:`offline_local_fit_torques`) differs from the stream only by what
+    streaming changes (one Gauss–Newton step, causal phases, predicted toe off): every
+    component within 3 % of its range (measured ≤ 1.5 %), against ≈ 5–13 % from the SSA chain."""
+    _, out = replay
+    ref = offline_local_fit_torques(trial_ida, lag_frames=5)
+    acc = accuracy_against_offline(out, ref, trial_ida.model)
+    assert max(acc.values()) < 3.0, acc
+    ssa = accuracy_against_offline(out, trial_ida.torques["cfp"], trial_ida.model)
+    assert max(ssa.values()) > 2 * max(acc.values())
