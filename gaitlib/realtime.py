@@ -703,14 +703,25 @@ class StreamingIDA:
         (:meth:`FrameConsistency.solve`; more when a step exceeds ``gn_step_tol``).
     gn_step_tol : float
         Step size (norm of Δq, m and rad) below which no further step is taken.
+    protocol : ResolvedProtocol, optional
+        The marker protocol, with the model builder the subject was built with (its rule
+        parameters depend on it, as in :func:`gaitlib.consistency.joint_targets`); default:
+        detected from the template's labels, with the protocol's own builder.
+    plate_owner : {"cop", "plate"}
+        Which foot a loaded plate carries: ``"cop"``, the foot nearest to the plate's centre
+        of pressure in that frame (a foot across the belt gap loads both belts of a
+        split-belt treadmill); ``"plate"``, always the foot of ``plate_of_side``.
     """
 
     def __init__(self, subject: SubjectModel, template: Trial, *, plate_of_side: dict[str, int],
                  lag_frames: int = 5, past_frames: int | None = None, order: int = 3, threshold_N: float = 20.0,
-                 double_support_s: float = 0.12, gn_steps: int = 1, gn_step_tol: float = 0.05) -> None:
+                 double_support_s: float = 0.12, gn_steps: int = 1, gn_step_tol: float = 0.05,
+                 protocol: ResolvedProtocol | None = None, plate_owner: str = "cop") -> None:
         if set(plate_of_side) != set(SIDES) or not all(0 <= i < len(template.plates) for i in plate_of_side.values()):
             raise StreamError(f"plate_of_side must map 'left' and 'right' to plates 0…{len(template.plates) - 1} "
                               f"of {template.path}, got {plate_of_side}")
+        if plate_owner not in ("cop", "plate"):
+            raise StreamError(f"plate_owner must be 'cop' or 'plate', got {plate_owner!r}")
         if int(gn_steps) < 1:
             raise StreamError(f"gn_steps must be ≥ 1, got {gn_steps}")
         self.subject = subject
@@ -721,6 +732,8 @@ class StreamingIDA:
         self.past_frames = self.lag_frames if past_frames is None else int(past_frames)
         self.order = int(order)
         self.plate_of_side = dict(plate_of_side)
+        self.plate_owner = plate_owner
+        self._side_of_plate = {i: s for s, i in self.plate_of_side.items()}
         self.plate_origins_m = [np.asarray(p.origin_m, float) for p in template.plates]
         self._surface_dz_m = [float(p.centre_m[2] - p.origin_m[2]) for p in template.plates]
         self._plate_xy = [(float(o[0]), float(o[1])) for o in self.plate_origins_m]
@@ -741,7 +754,7 @@ class StreamingIDA:
         self._ds_median_s = self._ds_prior_s
         # compiled per-frame stages
         template0 = replace(template, markers_m=template.markers_m[:1], plates=(), events=())
-        resolved = resolve_protocol(template0)
+        resolved = resolve_protocol(template0) if protocol is None else protocol
         lumbar_dz = None if subject.geometry is None else float(subject.geometry.pelvis_height_m)
         index = {mid: self.labels.index(lab) for mid, lab in resolved.label_of.items()}
         self.rules = FrameRules(resolved.markerset, index, _rule_parameters(resolved, template0, lumbar_dz_m=lumbar_dz),
@@ -749,18 +762,25 @@ class StreamingIDA:
         self.consistency = FrameConsistency(model, subject.targets)
         self._state = _StateMap(model)
         self._data = model.createData()
-        self._foot_frames = {s: (model.getFrameId(f"E_heel_{s[0]}"), model.getFrameId(f"E_toe_{s[0]}"))
-                             for s in SIDES}
-        self._ankle_frame = {s: model.getFrameId(ANKLE_FRAME[s]) for s in SIDES}
+        self._foot_frames = {s: self._foot_segment(model, s) for s in SIDES}
         self._foot_joint = {s: model.getJointId(FOOT_JOINT[s]) for s in SIDES}
-        for s in SIDES:
-            if max(self._foot_frames[s]) >= model.nframes or self._ankle_frame[s] >= model.nframes:
-                raise StreamError(f"model {model.name!r} lacks the heel, toe or ankle frame of the {s} foot")
         self._fext = pin.StdVec_Force()
         for _ in range(model.njoints):
             self._fext.append(pin.Force.Zero())
         self._root_q0 = None
         self.reset()
+
+    @staticmethod
+    def _foot_segment(model: pin.Model, side: str) -> tuple[int, int]:
+        """Frames whose horizontal segment stands for the foot when plates are given to feet:
+        heel and toe points (``E_heel_<s>``, ``E_toe_<s>``, the trial template), else the
+        ankle and forefoot joint centres (``J_ankle_<s>``, ``J_forefoot_<s>``, measured models)."""
+        for names in ((f"E_heel_{side[0]}", f"E_toe_{side[0]}"), (ANKLE_FRAME[side], f"J_forefoot_{side[0]}")):
+            ids = tuple(model.getFrameId(n) for n in names)
+            if max(ids) < model.nframes:
+                return ids
+        raise StreamError(f"model {model.name!r} has neither heel and toe nor ankle and forefoot frames "
+                          f"for the {side} foot")
 
     @property
     def lag_s(self) -> float:
@@ -939,7 +959,10 @@ class StreamingIDA:
         thr = self.threshold_N
         loaded = [i for i, (f, _) in enumerate(plates) if f[2] > thr]
         owner = {}
-        if loaded:
+        if loaded and self.plate_owner == "plate":
+            owner = {i: self._side_of_plate[i] for i in loaded if i in self._side_of_plate}
+            loaded = list(owner)
+        elif loaded:
             model, data = self.model, self._data
             feet_xy = {s: tuple(pin.updateFramePlacement(model, data, f).translation[:2].tolist()
                                 for f in self._foot_frames[s]) for s in SIDES}
