@@ -186,6 +186,10 @@ def _mid(*args):
     return (sum(a[0] for a in args) / n, sum(a[1] for a in args) / n, sum(a[2] for a in args) / n)
 
 
+def _mid2(a, b):
+    return ((a[0] + b[0]) / 2, (a[1] + b[1]) / 2, (a[2] + b[2]) / 2)
+
+
 def _unit(a, rule):
     n = _norm(a)
     if n < 1e-12:  # NaN (a missing marker) passes and propagates, as in the offline rules
@@ -198,7 +202,7 @@ def _sqrt(x):
 
 
 _RULE_NAMESPACE = {f.__name__: f for f in (_add, _sub, _neg, _scale, _div, _vdiv, _dot, _norm, _dist, _cross,
-                                           _mid, _unit, _sqrt)} | {"_cos": math.cos, "_sin": math.sin}
+                                           _mid, _mid2, _unit, _sqrt)} | {"_cos": math.cos, "_sin": math.sin}
 _VECTOR_FUNCTIONS = {"unit": ("_unit", "v"), "norm": ("_norm", "s"), "cross": ("_cross", "v"),
                      "dot": ("_dot", "s"), "dist": ("_dist", "s"), "mid": ("_mid", "v")}
 _SCALAR_FUNCTIONS = {"sqrt": "_sqrt", "cos": "_cos", "sin": "_sin"}
@@ -356,6 +360,8 @@ class FrameRules:
                 codes = ", ".join(c for c, _ in args)
                 if f == "unit":
                     return f"_unit({codes}, {rule!r})", "v"
+                if f == "mid" and len(args) == 2:
+                    return f"_mid2({codes})", "v"
                 if f in _VECTOR_FUNCTIONS:
                     fn, k = _VECTOR_FUNCTIONS[f]
                     return f"{fn}({codes})", k
