@@ -22,7 +22,8 @@ wall time less the time the scheduler gave the core to other processes.
   fit in place of SSA + splines (:func:`gaitlib.realtime.offline_local_fit_torques`): what
   streaming itself costs (one Gauss–Newton step, causal phases, predicted toe offs).
 
-``lag_scan`` repeats both at 30, 80 and 100 ms. Records ``results/benchmarks_realtime.json``.
+``lag_scan`` repeats both at 30, 80 and 100 ms, and ``acc_fit_past8_order2`` at 50 ms with z̈
+from a longer one-sided quadratic fit (:func:`gaitlib.realtime.local_fit_weights`). Records ``results/benchmarks_realtime.json``.
 """
 
 from __future__ import annotations
@@ -43,8 +44,7 @@ REPEATS = 3
 
 def _accuracy(out, offline, stream) -> tuple[dict, dict]:
     ssa = accuracy_against_offline(out, offline.torques["cfp"], offline.model)
-    ref = offline_local_fit_torques(offline, lag_frames=stream.lag_frames, past_frames=stream.past_frames,
-                                    order=stream.order)
+    ref = offline_local_fit_torques(offline, stream.weights, stream.lag_frames)
     return ssa, accuracy_against_offline(out, ref, offline.model)
 
 
@@ -99,6 +99,14 @@ def main() -> None:
                                                                             "same_filter": max(b.values())}
         print(f"lag {1000.0 * other.lag_s:.0f} ms: torque RMSE max {max(a.values()):.1f} % (SSA chain), "
               f"{max(b.values()):.1f} % (same filter)")
+    # ẍ from a longer one-sided quadratic fit (8 past frames), same lag: less noise, some bias
+    var = StreamingIDA(stream.subject, trial, plate_of_side=stream.plate_of_side, lag_frames=LAG_FRAMES,
+                       acc_past_frames=8, acc_order=2, double_support_s=stream._ds_prior_s)
+    a, b = _accuracy(var.replay(trial, progress=False), offline, var)
+    rep["acc_fit_past8_order2_max_pct_of_range"] = {"ssa": max(a.values()), "same_filter": max(b.values()),
+                                                     "ssa_sagittal": max(v for k, v in a.items() if k.endswith("_y"))}
+    print(f"z̈ from an 8-past-frame quadratic (lag {1000.0 * var.lag_s:.0f} ms): torque RMSE max {max(a.values()):.1f} % "
+          f"(SSA chain), {max(b.values()):.1f} % (same filter)")
     write_results("benchmarks_realtime", rep)
 
 

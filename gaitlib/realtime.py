@@ -82,6 +82,7 @@ __all__ = [
     "StreamingIDA",
     "accuracy_against_offline",
     "cfp_two_plates_frame",
+    "local_fit_weights",
     "offline_local_fit_torques",
     "savitzky_golay_coefficients",
     "state_from_independent_frame",
@@ -127,6 +128,31 @@ def savitzky_golay_coefficients(lag_frames: int, order: int, dt_s: float, *, pas
     V = np.vander(tau, order + 1, increasing=True)
     coef = np.linalg.pinv(V)  # (order+1, W): c = coef @ x
     return np.stack([coef[d] * factorial(d) for d in range(3)])
+
+
+def local_fit_weights(lag_frames: int, dt_s: float, *, past_frames: int | None = None, order: int = 3,
+                      acc_past_frames: int | None = None, acc_order: int | None = None) -> np.ndarray:
+    """Weights of the stream's filter: value and first derivative from one local polynomial
+    fit (``past_frames``, ``order``), second derivative from another (``acc_past_frames``,
+    ``acc_order``; default the same fit), both ending ``lag_frames`` after the output
+    sample (:func:`savitzky_golay_coefficients`), zero-padded to one window.
+
+    Returns
+    -------
+    ndarray, shape (3, W)
+        Rows: value, derivative (1/s), second derivative (1/s²), oldest sample first;
+        ``W − 1 − lag_frames`` samples before the output sample.
+    """
+    past = lag_frames if past_frames is None else int(past_frames)
+    acc_past = past if acc_past_frames is None else int(acc_past_frames)
+    acc_order = order if acc_order is None else int(acc_order)
+    pos = savitzky_golay_coefficients(lag_frames, order, dt_s, past_frames=past)
+    acc = savitzky_golay_coefficients(lag_frames, acc_order, dt_s, past_frames=acc_past)
+    W = max(past, acc_past) + 1 + lag_frames
+    out = np.zeros((3, W))
+    out[:2, W - pos.shape[1]:] = pos[:2]
+    out[2, W - acc.shape[1]:] = acc[2]
+    return out
 
 
 # ------------------------------------------------------------------ 1. compiled marker rules
@@ -699,6 +725,9 @@ class StreamingIDA:
         Frames before the output frame in the local fit (default ``lag_frames``: centred).
     order : int
         Polynomial order of the local fit.
+    acc_past_frames, acc_order : int, optional
+        Past frames and order of a separate local fit for the second derivative (default:
+        the same fit; :func:`local_fit_weights`). The lag stays ``lag_frames``.
     threshold_N : float
         Vertical plate force above which a foot is on the ground, N.
     double_support_s : float
@@ -720,7 +749,8 @@ class StreamingIDA:
     """
 
     def __init__(self, subject: SubjectModel, template: Trial, *, plate_of_side: dict[str, int],
-                 lag_frames: int = 5, past_frames: int | None = None, order: int = 3, threshold_N: float = 20.0,
+                 lag_frames: int = 5, past_frames: int | None = None, order: int = 3,
+                 acc_past_frames: int | None = None, acc_order: int | None = None, threshold_N: float = 20.0,
                  double_support_s: float = 0.12, gn_steps: int = 1, gn_step_tol: float = 0.05,
                  protocol: ResolvedProtocol | None = None, plate_owner: str = "cop") -> None:
         if set(plate_of_side) != set(SIDES) or not all(0 <= i < len(template.plates) for i in plate_of_side.values()):
@@ -747,8 +777,11 @@ class StreamingIDA:
         self.threshold_N = float(threshold_N)
         self.gn_steps = int(gn_steps)
         self.gn_step_tol = float(gn_step_tol)
-        self.weights = savitzky_golay_coefficients(self.lag_frames, self.order, 1.0 / self.rate_hz,
-                                                   past_frames=self.past_frames)
+        self.acc_past_frames = self.past_frames if acc_past_frames is None else int(acc_past_frames)
+        self.acc_order = self.order if acc_order is None else int(acc_order)
+        self.weights = local_fit_weights(self.lag_frames, 1.0 / self.rate_hz, past_frames=self.past_frames,
+                                         order=self.order, acc_past_frames=self.acc_past_frames,
+                                         acc_order=self.acc_order)
         self.window = self.weights.shape[1]
         # weights for the circular buffer: _rotated[s] @ Z when the oldest frame is in slot s
         W = self.window
@@ -1087,32 +1120,32 @@ def accuracy_against_offline(stream_out: dict[str, np.ndarray], offline_tau: np.
     return out
 
 
-def offline_local_fit_torques(res, *, lag_frames: int = 5, past_frames: int | None = None, order: int = 3
-                              ) -> np.ndarray:
+def offline_local_fit_torques(res, weights: np.ndarray, lag_frames: int) -> np.ndarray:
     """The offline chain with the stream's filter: joint torques (n_frames, nv) of the trial
     of ``res`` (a :class:`gaitlib.pipeline.TrialIDA`, CFP) when SSA + splines are replaced
-    by the stream's local polynomial fit.
+    by the stream's local polynomial fit (``weights`` (3, W), ending ``lag_frames`` after the
+    output sample: :attr:`StreamingIDA.weights`, :func:`local_fit_weights`).
 
     Same subject model, phases (plate-refined events), plates and exclusions as ``res``;
     joint targets from the unfiltered markers (:func:`gaitlib.consistency.joint_targets`,
     ``filter="none"``), consistency converged on every frame
     (:func:`gaitlib.consistency.solve_consistency`), z (Section 4.3.2), then z, ż, z̈ of
-    each frame from :func:`savitzky_golay_coefficients` over its window (NaN where the
-    window leaves the recording), :func:`gaitlib.consistency.state_from_independent`, RNEA
-    (Eq. 4.6), CFP (Eq. 4.8 with the true toe offs) and Appendix B — the reference that
-    differs from the stream only in what streaming itself changes (one Gauss–Newton step
-    per frame, support phases and toe offs detected causally from the plates).
+    each frame from the weights over its window (NaN where the window leaves the
+    recording), :func:`gaitlib.consistency.state_from_independent`, RNEA (Eq. 4.6), CFP
+    (Eq. 4.8 with the true toe offs) and Appendix B — the reference that differs from the
+    stream only in what streaming itself changes (one Gauss–Newton step per frame, support
+    phases and toe offs detected causally from the plates).
     """
     from numpy.lib.stride_tricks import sliding_window_view
 
     from gaitlib.dynamics import share_trial
 
     trial, model = res.trial, res.model
-    past = lag_frames if past_frames is None else int(past_frames)
+    W = np.asarray(weights, float)
+    past = W.shape[1] - 1 - int(lag_frames)
     targets, _ = joint_targets(trial, protocol=res.protocol, filter="none")
     cons = solve_consistency(model, targets, res.subject.targets)
     z = independent_coordinates(model, cons.q)
-    W = savitzky_golay_coefficients(lag_frames, order, 1.0 / trial.marker_rate_hz, past_frames=past)
     n = len(z)
     frames = np.arange(past, n - lag_frames)
     fit = np.einsum("dw,nzw->dnz", W, sliding_window_view(z, W.shape[1], axis=0))
@@ -1165,8 +1198,7 @@ def stream_report(trial: Trial, *, window_s: float = 2.0, realtime: bool = False
            "n_frames": int(len(c)), "torque_rmse_pct_of_range": acc,
            "torque_rmse_pct_of_range_max": max(acc.values())}
     if same_filter:
-        ref = offline_local_fit_torques(offline, lag_frames=stream.lag_frames, past_frames=stream.past_frames,
-                                        order=stream.order)
+        ref = offline_local_fit_torques(offline, stream.weights, stream.lag_frames)
         same = accuracy_against_offline(out, ref, offline.model)
         rep["torque_rmse_pct_of_range_same_filter"] = same
         rep["torque_rmse_pct_of_range_same_filter_max"] = max(same.values())

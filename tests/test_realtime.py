@@ -14,6 +14,7 @@ from gaitlib.realtime import (
     StreamingIDA,
     accuracy_against_offline,
     cfp_two_plates_frame,
+    local_fit_weights,
     offline_local_fit_torques,
     savitzky_golay_coefficients,
     state_from_independent_frame,
@@ -36,6 +37,21 @@ def test_local_fit_is_exact_for_cubics(lag, past):
     np.testing.assert_allclose(w @ x, truth, rtol=1e-8, atol=1e-8)
 
 
+def test_split_local_fit_is_exact_for_its_orders():
+    """Value and ẋ from a centred cubic fit, ẍ from a longer one-sided quadratic one
+    (:func:`local_fit_weights`): a cubic's value and ẋ are exact, its ẍ is not (the
+    quadratic's bias), a quadratic's ẍ is exact; the lag stays the same."""
+    dt, lag = 0.01, 5
+    w = local_fit_weights(lag, dt, past_frames=5, order=3, acc_past_frames=8, acc_order=2)
+    assert w.shape == (3, 8 + 1 + lag)
+    t = np.arange(-8, lag + 1) * dt
+    P = np.polynomial.polynomial
+    cubic, quad = np.array([0.3, -1.2, 4.0, 7.5]), np.array([0.3, -1.2, 4.0])
+    np.testing.assert_allclose(w[:2] @ P.polyval(t, cubic), [0.3, -1.2], atol=1e-9)
+    assert abs(w[2] @ P.polyval(t, cubic) - 8.0) > 1e-3
+    np.testing.assert_allclose(w @ P.polyval(t, quad), [0.3, -1.2, 8.0], atol=1e-8)
+
+
 def test_local_fit_rejects_bad_windows():
     with pytest.raises(StreamError, match="order ≤"):
         savitzky_golay_coefficients(1, 3, 0.01)
@@ -53,8 +69,8 @@ def test_stream_has_the_stated_lag(replay):
     stream, out = replay
     assert stream.lag_s == pytest.approx(0.05)
     # the first output appears when the window (past + 1 + lag frames) is full; each is k behind
-    assert out["frame"][0] == stream.past_frames
-    assert len(out["frame"]) == 300 - stream.past_frames - stream.lag_frames
+    assert out["frame"][0] == stream.window - 1 - stream.lag_frames
+    assert len(out["frame"]) == 300 - (stream.window - 1)
     np.testing.assert_array_equal(np.diff(out["frame"]), 1)
 
 
@@ -209,8 +225,8 @@ def test_stream_equals_the_offline_chain_with_the_same_filter(trial, trial_ida, 
     splines (:func:`offline_local_fit_torques`) differs from the stream only by what
     streaming changes (one Gauss–Newton step, causal phases, predicted toe off): every
     component within 3 % of its range (measured ≤ 1.5 %), against ≈ 5–13 % from the SSA chain."""
-    _, out = replay
-    ref = offline_local_fit_torques(trial_ida, lag_frames=5)
+    stream, out = replay
+    ref = offline_local_fit_torques(trial_ida, stream.weights, stream.lag_frames)
     acc = accuracy_against_offline(out, ref, trial_ida.model)
     assert max(acc.values()) < 3.0, acc
     ssa = accuracy_against_offline(out, trial_ida.torques["cfp"], trial_ida.model)
