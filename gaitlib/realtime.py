@@ -465,6 +465,14 @@ class FrameConsistency:
                 raise StreamError(f"model {model.name!r} has no frame {t.frame!r} (target {t.source})")
         self._fid_pt = [model.getFrameId(t.frame) for t in pts]
         self._fid_ax = [model.getFrameId(t.frame) for t in axs]
+        # each target frame as (its joint, its constant placement in that joint): oMf = oMi · iMf
+        frames = [model.frames[f] for f in self._fid_pt + self._fid_ax]
+        self._joints = sorted({f.parentJoint for f in frames})
+        slot = {j: k for k, j in enumerate(self._joints)}
+        self._slot_pt = np.array([slot[model.frames[f].parentJoint] for f in self._fid_pt])
+        self._slot_ax = np.array([slot[model.frames[f].parentJoint] for f in self._fid_ax])
+        self._p_pt = np.array([model.frames[f].placement.translation for f in self._fid_pt])[:, :, None]
+        self._R_ax = np.array([model.frames[f].placement.rotation for f in self._fid_ax])
         self._sw_pt = np.sqrt([t.weight for t in pts])[:, None]
         self._sw_ax = np.sqrt([t.weight for t in axs])[:, None]
         self._mask_pt = self._support_masks(self._fid_pt)
@@ -489,8 +497,10 @@ class FrameConsistency:
         pin.computeJointJacobians(model, data, q)
         J = data.J
         Jv, Jw = J[:3], J[3:]
-        P = np.array([pin.updateFramePlacement(model, data, f).translation for f in self._fid_pt])
-        Rm = np.array([pin.updateFramePlacement(model, data, f).rotation for f in self._fid_ax])
+        H = np.array([data.oMi[j].homogeneous for j in self._joints])
+        Rj, tj = H[:, :3, :3], H[:, :3, 3]
+        P = np.matmul(Rj[self._slot_pt], self._p_pt)[:, :, 0] + tj[self._slot_pt]
+        Rm = np.matmul(Rj[self._slot_ax], self._R_ax)
         r_pt = P - points
         skew = (P @ _SKEW).reshape(-1, 3, 3)  # [p]ₓ of every point
         J_pt = (Jv - np.matmul(skew, Jw)) * self._mask_pt  # J_v − [p]ₓ J_ω on the supporting joints
