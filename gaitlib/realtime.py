@@ -442,7 +442,8 @@ class FrameConsistency:
     ``J = [J_v; J_ω]`` (Pinocchio's ``data.J``) restricted to the joints supporting the
     target frame, a point at ``p`` moves with ``J_v − [p]ₓ J_ω`` and a frame with rotation
     ``R`` turns with ``Rᵀ J_ω`` in its own axes (its ``LOCAL`` angular Jacobian), times
-    ``Jlog₃`` for the axis residuals.
+    ``Jlog₃`` for the axis residuals. The target frames are placed from their joints' placements
+    (one read per joint, then ``oMf = oMi · iMf`` with each frame's constant placement).
 
     Parameters
     ----------
