@@ -39,6 +39,13 @@ Nothing per frame allocates more than a few small arrays; the buffers are preall
 :func:`offline_local_fit_torques` is the offline chain with the stream's own local fit in
 place of SSA + splines (the comparison "like with like" of the benchmark).
 
+Accuracy (``benchmarks/realtime.py``): against that same-filter chain the stream differs only
+by what streaming changes (one Gauss–Newton step, causal phases, predicted toe offs). Against
+the chapters' chain the difference is the filter: almost all of it comes from z̈ — the root
+translation's and the trunk's accelerations, through G̃ into the stance leg's frontal-plane
+moments — which the zero-phase SSA + splines smooth far more than any fit ending k frames
+after the output frame can; it shrinks with the lag.
+
 Conventions (lab axes, units, wrench signs) are those of :mod:`gaitlib`.
 """
 
