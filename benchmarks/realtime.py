@@ -7,8 +7,8 @@ Issue #15 targets: compute ≤ 1 ms per frame on 2 cores (10× headroom at 100 H
 Run: ``OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/realtime.py``
 
 The stream is calibrated on the first 2 s (subject model, plate of each foot, double-support
-duration) and then fed all frames as fast as it can; the whole replay is timed three times
-and each percentile is the minimum of the three (wall time per push; on a shared machine it
+duration) and then fed all frames as fast as it can; the whole replay is timed five times
+and each percentile is the minimum of the five (wall time per push; on a shared machine it
 is inflated by the others' load, recorded as ``load_average``). Accuracy is reported against
 two offline references on the same frames:
 
@@ -23,7 +23,8 @@ wall time less the time the scheduler gave the core to other processes.
   streaming itself costs (one Gauss–Newton step, causal phases, predicted toe offs).
 
 ``lag_scan`` repeats both at 30, 80 and 100 ms, and ``acc_fit_past8_order2`` at 50 ms with z̈
-from a longer one-sided quadratic fit (:func:`gaitlib.realtime.local_fit_weights`). Records ``results/benchmarks_realtime.json``.
+from a longer one-sided quadratic fit (:func:`gaitlib.realtime.local_fit_weights`). Records
+``results/benchmarks_realtime.json``.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ from gaitlib.realtime import STAGES, StreamingIDA, accuracy_against_offline, off
 from gaitlib.results import write_results
 
 LAG_FRAMES = 5
-REPEATS = 3
+REPEATS = 5
 
 
 def _accuracy(out, offline, stream) -> tuple[dict, dict]:
@@ -78,7 +79,8 @@ def main() -> None:
     rep["headroom_p99_at_100hz"] = period_ms / rep["compute_ms_p99"]
     print(f"{rep['n_frames']} frames; lag {rep['lag_ms']:.0f} ms (target ≤ 50 ms); load average "
           f"{rep['load_average'][0]:.1f} on {os.cpu_count()} cores")
-    print(f"compute per frame: p50 {rep['compute_ms_p50']:.3f} ms, p99 {rep['compute_ms_p99']:.3f} ms (target ≤ 1 ms); "
+    print(f"compute per frame: p50 {rep['compute_ms_p50']:.3f} ms, p99 {rep['compute_ms_p99']:.3f} ms "
+          "(target ≤ 1 ms); "
           f"frame period / p99 = {rep['headroom_p99_at_100hz']:.1f}×")
     print(f"CPU time per frame (without the time other processes held the core): p50 {rep['cpu_ms_p50']:.3f} ms, "
           f"p99 {rep['cpu_ms_p99']:.3f} ms; wall / CPU at p99 = {rep['compute_ms_p99'] / rep['cpu_ms_p99']:.1f}×")
@@ -88,8 +90,8 @@ def main() -> None:
           f"{rep['torque_rmse_pct_of_range_same_filter_max']:.1f} against the same-filter chain (target ≤ 5)")
     for k in ssa:
         print(f"  {k:10s} {ssa[k]:5.1f}  {same[k]:5.1f}")
-    rep["lag_scan_max_pct_of_range"] = {f"{rep['lag_ms']:.0f}": {"ssa": rep["torque_rmse_pct_of_range_max"],
-                                                                "same_filter": rep["torque_rmse_pct_of_range_same_filter_max"]}}
+    rep["lag_scan_max_pct_of_range"] = {f"{rep['lag_ms']:.0f}": {
+        "ssa": rep["torque_rmse_pct_of_range_max"], "same_filter": rep["torque_rmse_pct_of_range_same_filter_max"]}}
     for lag in (3, 8, 10):
         other = StreamingIDA(stream.subject, trial, plate_of_side=stream.plate_of_side, lag_frames=lag,
                              double_support_s=stream._ds_prior_s)
@@ -105,7 +107,8 @@ def main() -> None:
     a, b = _accuracy(var.replay(trial, progress=False), offline, var)
     rep["acc_fit_past8_order2_max_pct_of_range"] = {"ssa": max(a.values()), "same_filter": max(b.values()),
                                                      "ssa_sagittal": max(v for k, v in a.items() if k.endswith("_y"))}
-    print(f"z̈ from an 8-past-frame quadratic (lag {1000.0 * var.lag_s:.0f} ms): torque RMSE max {max(a.values()):.1f} % "
+    print(f"z̈ from an 8-past-frame quadratic (lag {1000.0 * var.lag_s:.0f} ms): "
+          f"torque RMSE max {max(a.values()):.1f} % "
           f"(SSA chain), {max(b.values()):.1f} % (same filter)")
     write_results("benchmarks_realtime", rep)
 

@@ -76,10 +76,8 @@ from gaitlib.consistency import (
 from gaitlib.dynamics import ANKLE_FRAME, FOOT_JOINT, Motion, frame_positions, inverse_dynamics, joint_torques
 from gaitlib.errors import GaitlibError
 from gaitlib.io import Trial
-from gaitlib.markersets import BUILTIN_PARAMS, MarkerSet, rule_symbols
-from gaitlib.model import angles_from_rotation, angular_velocity_map, rotation_from_angles
+from gaitlib.markersets import MarkerSet, rule_symbols
 from gaitlib.protocol import ResolvedProtocol
-from gaitlib.sharing import share_cfp_two_plates
 
 __all__ = [
     "FrameConsistency",
@@ -920,7 +918,8 @@ class StreamingIDA:
         rots = np.array([data.oMi[j].rotation for j in range(1, self.model.njoints)]).reshape(-1, 9).tolist()
         z = data.oMi[1].translation.tolist()
         asin, atan2, hypot = math.asin, math.atan2, math.hypot
-        for r in rots:  # S = Sγ·Sβ·Sα: β = asin(−S₂₀), α = atan2(S₂₁, S₂₂), γ = atan2(S₁₀, S₀₀)
+        # S = Sγ·Sβ·Sα: β = asin(−S₂₀), α = atan2(S₂₁, S₂₂), γ = atan2(S₁₀, S₀₀)
+        for r in rots:
             beta = asin(min(max(-r[6], -1.0), 1.0))
             if hypot(r[0], r[3]) > 1e-9:
                 z += (atan2(r[7], r[8]), beta, atan2(r[3], r[0]))
@@ -1193,7 +1192,8 @@ def stream_report(trial: Trial, *, window_s: float = 2.0, realtime: bool = False
     -------
     dict
         ``compute_ms_p50``, ``compute_ms_p99``, ``compute_ms_max`` (per push, wall time),
-        ``cpu_ms_p50``, ``cpu_ms_p99`` (per push, CPU time of the thread), ``stage_ms_p50`` ``{stage: ms}`` (median of each stage of :data:`STAGES`),
+        ``cpu_ms_p50``, ``cpu_ms_p99`` (per push, CPU time of the thread), ``stage_ms_p50``
+        ``{stage: ms}`` (median of each stage of :data:`STAGES`),
         ``gn_steps_mean``, ``lag_ms`` (the algorithmic lag), ``n_frames`` (outputs compared),
         ``torque_rmse_pct_of_range`` ``{"<joint>_<axis>": %}`` (see
         :func:`accuracy_against_offline`), ``torque_rmse_pct_of_range_max`` and, with
@@ -1254,7 +1254,8 @@ def run(args) -> int:
     print(f"{args.trial}: {rep['n_frames']} frames streamed, lag {rep['lag_ms']:.0f} ms "
           f"({args.lag} frames at {trial.marker_rate_hz:g} Hz)")
     print(f"compute per frame: p50 {rep['compute_ms_p50']:.2f} ms, p99 {rep['compute_ms_p99']:.2f} ms, "
-          f"max {rep['compute_ms_max']:.2f} ms (wall); CPU p50 {rep['cpu_ms_p50']:.2f} ms, p99 {rep['cpu_ms_p99']:.2f} ms")
+          f"max {rep['compute_ms_max']:.2f} ms (wall); CPU p50 {rep['cpu_ms_p50']:.2f} ms, "
+          f"p99 {rep['cpu_ms_p99']:.2f} ms")
     print("joint-torque RMSE against the offline chain, % of each component's range "
           "(SSA + splines | the stream's own local fit):")
     acc, same = rep["torque_rmse_pct_of_range"], rep["torque_rmse_pct_of_range_same_filter"]

@@ -238,14 +238,13 @@ def test_stream_recovers_the_torques_of_a_synthetic_walk(tmp_path, trial):
     """Known answer: an HBM2 synthetic walk (:func:`gaitlib.synthetic.make_synthetic_trial`:
     smooth seeded motion, exact plates, truth torques by RNEA) streamed with the subject model
     of the measured builder, each plate carrying its own foot (the synthetic plates carry the
-    split G̃, whose centre of pressure need not lie under the foot); the stream's torques follow the truth within 2 % of each joint's
-    peak torque over all shared frames (measured ≤ 1 %: the local cubic fit's bias on the
-    smooth motion and the single Gauss–Newton step), and
-    the root residual (the wrench left at the pelvis) is zero wherever a foot is loaded."""
+    split G̃, whose centre of pressure need not lie under the foot). The stream's torques
+    follow the truth within 2 % of each joint's peak torque over all shared frames (measured
+    ≤ 1 %: the local cubic fit's bias on the smooth motion and the single Gauss–Newton step),
+    and the root residual (the wrench left at the pelvis) is zero wherever a foot is loaded."""
+    from gaitlib.consistency import resolve_protocol
     from gaitlib.pipeline import run_ida
     from gaitlib.synthetic import make_synthetic_trial
-
-    from gaitlib.consistency import resolve_protocol
 
     src = {lab: trial.marker(lab)[100] for lab in resolve_protocol(trial).label_of.values()}
     syn = make_synthetic_trial(tmp_path / "hbm2.c3d", "hbm2", src, mass_kg=55.3, height_m=1.72, duration_s=2.4,
