@@ -313,7 +313,9 @@ class FrameRules:
                 raise StreamError(f"marker set {ms.name!r}: rule {s!r} is a scalar, a target needs a vector")
         pts = ", ".join(var[s] for s in point_syms)
         flat = ", ".join(f"*{var[s]}" for s in point_syms + [s for syms in axis_syms for s in syms])
-        self.source = "def frame_rules(m):\n" + "\n".join(lines) + f"\n    return [{flat}]\n"
+        dets = ", ".join(f"_dot({var[u]}, _cross({var[v]}, {var[w]}))" for u, v, w in axis_syms)
+        det = f"min({dets}, 1.0)" if dets else "1.0"
+        self.source = "def frame_rules(m):\n" + "\n".join(lines) + f"\n    return [{flat}], {det}\n"
         self._n_points = len(point_syms)
         self._n_axes = len(axis_syms)
         namespace = dict(_RULE_NAMESPACE)
@@ -415,12 +417,13 @@ class FrameRules:
         axes : ndarray, shape (n_axes, 3, 3)
             Rotation matrices, columns u, v, w (NaN where a needed marker is missing).
         """
-        flat = np.array(self._fn(markers_m[self.marker_columns].tolist()))
+        values, det = self._fn(markers_m[self.marker_columns].tolist())  # det: smallest u·(v × w)
+        flat = np.array(values)
         n3 = 3 * self._n_points
         points = flat[:n3].reshape(-1, 3)
         rows = flat[n3:].reshape(-1, 3, 3)  # rows u, v, w of each segment
         gram = np.matmul(rows, rows.transpose(0, 2, 1))
-        if np.abs(gram - _EYE3).max() < 1e-12 and np.linalg.det(rows).min() > 0.0:
+        if det > 0.0 and np.abs(gram - _EYE3).max() < 1e-12:
             return points, rows.transpose(0, 2, 1)  # already a rotation: the polar factor is itself
         M = rows.transpose(0, 2, 1)
         ok = np.isfinite(M).all(axis=(1, 2))
@@ -602,7 +605,11 @@ class _StateMap:
                 Rr, dw, ddw = R, w, wd
             else:  # joint rotation R_pᵀ R_c; R_cᵀ(ω_c − ω_p); R_cᵀ(ω̇_c − ω̇_p + ω_c × ω_p)
                 P, wp, wdp = Rs[p], Ws[p], Wds[p]
-                Rr = tuple(P[i] * R[j] + P[3 + i] * R[3 + j] + P[6 + i] * R[6 + j] for i in range(3) for j in range(3))
+                p0, p1, p2, p3, p4, p5, p6, p7, p8 = P
+                r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
+                Rr = (p0 * r0 + p3 * r3 + p6 * r6, p0 * r1 + p3 * r4 + p6 * r7, p0 * r2 + p3 * r5 + p6 * r8,
+                      p1 * r0 + p4 * r3 + p7 * r6, p1 * r1 + p4 * r4 + p7 * r7, p1 * r2 + p4 * r5 + p7 * r8,
+                      p2 * r0 + p5 * r3 + p8 * r6, p2 * r1 + p5 * r4 + p8 * r7, p2 * r2 + p5 * r5 + p8 * r8)
                 dw = (w[0] - wp[0], w[1] - wp[1], w[2] - wp[2])
                 ddw = (wd[0] - wdp[0] + w[1] * wp[2] - w[2] * wp[1],
                        wd[1] - wdp[1] + w[2] * wp[0] - w[0] * wp[2],
