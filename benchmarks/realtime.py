@@ -9,8 +9,9 @@ Run: ``OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/realtime.py``
 The stream is calibrated on the first 2 s (subject model, plate of each foot, double-support
 duration) and then fed all frames as fast as it can; the whole replay is timed five times
 and each percentile is the minimum of the five (wall time per push; on a shared machine it
-is inflated by the others' load, recorded as ``load_average``). Accuracy is reported against
-two offline references on the same frames:
+is inflated by the others' load, recorded as ``load_average``; ``compute_ms_p99_each_replay``
+keeps every replay's p99, the ones the scheduler interrupted included). Accuracy is reported
+against two offline references on the same frames:
 
 ``cpu_ms_p50``/``cpu_ms_p99`` are the same percentiles of the thread's CPU time per push: the
 wall time less the time the scheduler gave the core to other processes.
@@ -65,6 +66,7 @@ def main() -> None:
         "compute_ms_p50": float(np.percentile(ms, 50, axis=1).min()),
         "compute_ms_p99": float(np.percentile(ms, 99, axis=1).min()),
         "compute_ms_max": float(ms.max(axis=1).min()),
+        "compute_ms_p99_each_replay": [float(x) for x in np.percentile(ms, 99, axis=1)],
         "cpu_ms_p50": float(np.percentile(cpu, 50, axis=1).min()),
         "cpu_ms_p99": float(np.percentile(cpu, 99, axis=1).min()),
         "stage_ms_p50": dict(zip(STAGES, map(float, stage))),
@@ -82,6 +84,7 @@ def main() -> None:
     print(f"compute per frame: p50 {rep['compute_ms_p50']:.3f} ms, p99 {rep['compute_ms_p99']:.3f} ms "
           "(target ≤ 1 ms); "
           f"frame period / p99 = {rep['headroom_p99_at_100hz']:.1f}×")
+    print("p99 of each replay (wall, ms): " + ", ".join(f"{x:.2f}" for x in rep["compute_ms_p99_each_replay"]))
     print(f"CPU time per frame (without the time other processes held the core): p50 {rep['cpu_ms_p50']:.3f} ms, "
           f"p99 {rep['cpu_ms_p99']:.3f} ms; wall / CPU at p99 = {rep['compute_ms_p99'] / rep['cpu_ms_p99']:.1f}×")
     total = sum(stage)
