@@ -1007,8 +1007,9 @@ class StreamingIDA:
                            cpu_s=time.thread_time() - c0, stage_s=stages, gn_steps=steps)
 
     def _plate_owner(self, i: int, force: list, moment: list, feet_xy: dict) -> str:
-        """The foot a loaded plate carries: the one whose heel–toe segment is horizontally
-        nearest to the plate's centre of pressure (a foot across the belt gap loads both
+        """The foot a loaded plate carries: the one whose foot segment (heel–toe, or
+        ankle–forefoot: :meth:`_foot_segment`) is horizontally nearest to the plate's centre of
+        pressure (a foot across the belt gap loads both
         plates, and the other foot may then be in the air)."""
         h = self._surface_dz_m[i]
         ox, oy = self._plate_xy[i]
