@@ -47,7 +47,7 @@ from gaitlib import ekf as E
 from gaitlib import fdyn
 from gaitlib.foot_dynamics import ankle_wrench, foot_model_from_trial, foot_state
 
-__all__ = ["EKFRun", "FAILED_OBJECTIVE", "FDAProblem", "fda_layout", "ida_start", "open_loop_drift", "run_scores", "simulate_pd", "FootContactForces", "FootSpheres", "Stance", "clean_stances", "contact_wrench",
+__all__ = ["simulate_ekf_compiled", "EKFRun", "FAILED_OBJECTIVE", "FDAProblem", "fda_layout", "ida_start", "open_loop_drift", "run_scores", "simulate_pd", "FootContactForces", "FootSpheres", "Stance", "clean_stances", "contact_wrench",
            "fda_identify", "foot_spheres", "normal_forces", "simulate_ekf", "simulate_open_loop", "stance",
            "EKF_Q_DEFAULT", "R_DIAG"]
 
@@ -441,6 +441,72 @@ def simulate_ekf(st: Stance, spheres: FootSpheres, *, Q_diag: Sequence[float] = 
     return EKFRun(t, X, y, W, its, time.perf_counter() - t0)
 
 
+def _series(st: Stance, t: np.ndarray) -> np.ndarray:
+    """The ankle wrench (len(t), 6) at the instants ``t`` by linear interpolation, clamped at
+    the ends (:meth:`FootContactForces.series` for many instants)."""
+    return np.column_stack([np.interp(t, st.t_s, st.ankle_wrench[:, j]) for j in range(6)])
+
+
+def simulate_ekf_compiled(st: Stance, spheres: FootSpheres, *, Q_diag: Sequence[float] = EKF_Q_DEFAULT,
+                          R_diag: Sequence[float] = R_DIAG, step_s: float = 1e-3, tol: float = 1e-8,
+                          n_newton: int | None = None, compile: bool = True) -> EKFRun:
+    """:func:`simulate_ekf` by the compiled CasADi plant and EKF step of :mod:`gaitlib.foot_casadi`
+    (same model, Eq. 6.17–6.25 / Appendix D, exact F instead of finite differences; the whole
+    stance is one call of the step's ``mapaccum``). ``EKFRun.iterations`` holds the fixed number
+    of Newton iterations per step.
+
+    Parameters
+    ----------
+    tol : float
+        A step whose last Newton update exceeds ``tol`` (1 + max |x|) has not converged (the
+        reference's criterion).
+    n_newton : int, optional
+        Newton iterations per step (default :data:`gaitlib.foot_casadi.N_NEWTON`).
+    compile : bool
+        False: run the step in CasADi's virtual machine (no gcc; slower).
+
+    Raises
+    ------
+    gaitlib.ekf.EKFDivergedError
+        If a step has not converged or the state became non-finite.
+    """
+    from gaitlib import foot_casadi as FK
+
+    t0 = time.perf_counter()
+    t = _grid(st, step_s)
+    zm = st.measured_z()
+    y = CubicSpline(st.t_s, zm, axis=0)(t)
+    S = len(spheres.radius_m)
+    ekf = FK.compiled_ekf_step(S, n_newton=FK.N_NEWTON if n_newton is None else n_newton, compile=compile)
+    x0 = np.concatenate([zm[0], st.v[0]])
+    forces = FootContactForces(spheres, st.t_s, st.ankle_wrench)
+    forces.reset(t[0], _q_of(x0[:6], st.R0), x0[6:])
+    touching0 = (~np.isnan(forces.impact)).astype(float)
+    impact0 = np.nan_to_num(forces.impact, nan=0.0)
+    Rq0 = pin.Quaternion(_q_of(x0[:6], st.R0)[3:7]).toRotationMatrix()
+    w0 = contact_wrench(spheres, Rq0, x0[:3], Rq0 @ x0[6:9], Rq0 @ x0[9:], forces.impact)
+    inertia = st.model.inertias[1]
+    Ig = inertia.inertia
+    body = np.concatenate([[inertia.mass], inertia.lever, [Ig[0, 0], Ig[1, 1], Ig[2, 2], Ig[0, 1], Ig[0, 2], Ig[1, 2]]])
+    sph = np.vstack([spheres.centre_local_m.T, spheres.radius_m, spheres.K_N_m1_5, spheres.c_r])
+    ankle = _series(st, t)
+    n = t.size - 1
+    out = ekf.stance(n)(x0, np.zeros((12, 12)), impact0, touching0, ankle[:-1].T, ankle[1:].T, y[1:].T,
+                        np.diff(t)[None], body, np.asarray(st.model.gravity.linear, float),
+                        st.R0.reshape(-1, order="F"), sph,
+                        np.array([spheres.plane_height_m, spheres.min_impact_speed_m_s]),
+                        np.concatenate([np.asarray(Q_diag, float), np.asarray(R_diag, float)]))
+    X = np.vstack([x0, np.asarray(out[0]).T])
+    W = np.vstack([w0, np.asarray(out[4]).T])
+    upd = np.asarray(out[5]).ravel()
+    bad = ~np.isfinite(upd) | ~np.all(np.isfinite(X[1:]), axis=1) | (upd > tol * (1.0 + np.abs(X[1:]).max(axis=1)))
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise E.EKFDivergedError(f"EKF prediction at t = {t[k]:.6f} s: Newton not converged in {ekf.n_newton} "
+                                 f"iterations (last update {upd[k]:.1e})")
+    return EKFRun(t, X, y, W, np.full(n, ekf.n_newton), time.perf_counter() - t0)
+
+
 # --------------------------------------------------------------------------------------------
 # Forward-dynamics identification, Eq. (6.15)–(6.16)
 # --------------------------------------------------------------------------------------------
@@ -453,19 +519,26 @@ FAILED_OBJECTIVE = 10.0
 class FDAProblem:
     """The FDA identification of one foot over one stance: normal-model parameters of the
     spheres (+ the z′ offset), objective V = hᵀ NRMSE(G_FPL^ankle, G_CM^ankle), Eq. (6.15)–(6.16),
-    each candidate scored by an EKF-controlled simulation (:func:`simulate_ekf`). Duck-types
-    :class:`gaitlib.contact.Problem` for :func:`gaitlib.contact.identify` (``layout``,
+    each candidate scored by an EKF-controlled simulation: :func:`simulate_ekf_compiled` (the
+    compiled CasADi step), or the reference :func:`simulate_ekf` with ``compiled=False``.
+    Duck-types :class:`gaitlib.contact.Problem` for :func:`gaitlib.contact.identify` (``layout``,
     ``objective``, ``errors``)."""
 
     stance: Stance
     layout: C.Layout
     h: tuple[float, ...] = C.NORMAL_H
     Q_diag: tuple[float, ...] = EKF_Q_DEFAULT
+    compiled: bool = True
 
-    def simulate(self, x: np.ndarray) -> EKFRun:
+    def spheres(self, x: np.ndarray) -> FootSpheres:
+        """The spheres of the candidate ``x`` on the stance's foot."""
         per = self.layout.unpack(np.asarray(x, float)[None])[self.stance.side][0]
         dz = self.layout.z_offsets(np.asarray(x, float)[None])[self.stance.side]
-        return simulate_ekf(self.stance, self.stance.spheres(per, 0.0 if dz is None else float(dz[0])), Q_diag=self.Q_diag)
+        return self.stance.spheres(per, 0.0 if dz is None else float(dz[0]))
+
+    def simulate(self, x: np.ndarray) -> EKFRun:
+        sim = simulate_ekf_compiled if self.compiled else simulate_ekf
+        return sim(self.stance, self.spheres(x), Q_diag=self.Q_diag)
 
     def errors(self, x: np.ndarray) -> np.ndarray:
         """NRMSE (P, 6), Eq. (6.16), at the capture frames; NaN rows for failed simulations."""
