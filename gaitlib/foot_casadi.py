@@ -44,12 +44,14 @@ import numpy as np
 
 from gaitlib.errors import GaitlibError
 
-__all__ = ["CompiledEKF", "CompileError", "N_NEWTON", "contact_wrench_sx", "ekf_step_function", "exp3_sx",
+__all__ = ["CompiledEKF", "CompileError", "N_EXACT", "N_NEWTON", "spatial_inertia_sx", "contact_wrench_sx", "ekf_step_function", "exp3_sx",
            "foot_plant_function", "free_body_acceleration_sx", "jlog3_exp_sx", "compiled_ekf_step"]
 
 #: Newton iterations of the trapezoidal prediction (exact Jacobian each time); the last update is
 #: returned and checked by the caller against the reference's tolerance.
 N_NEWTON = 6
+#: Of those, the first ones with the exact tangent at the iterate (the rest: chord iterations).
+N_EXACT = 6
 #: Below this θᵀθ (rad²) the rotation functions use their Taylor series.
 _SMALL_ANGLE2 = 1e-3
 
@@ -97,7 +99,19 @@ def jlog3_exp_sx(theta: ca.SX) -> ca.SX:
     return ca.SX.eye(3) + 0.5 * K + C * (K @ K)
 
 
-def free_body_acceleration_sx(body: ca.SX, gravity_mps2: ca.SX, R: ca.SX, nu: ca.SX, wrench_local: ca.SX) -> ca.SX:
+def spatial_inertia_sx(body: ca.SX) -> ca.SX:
+    """Spatial inertia (6, 6) of a rigid body about its origin, body frame, (linear, angular)
+    order as Pinocchio: [[m I, −m[c]×], [m[c]×, I_G − m[c]×[c]×]] (``body`` as in
+    :func:`free_body_acceleration_sx`)."""
+    m, c = body[0], body[1:4]
+    Ig = ca.vertcat(ca.horzcat(body[4], body[7], body[8]), ca.horzcat(body[7], body[5], body[9]),
+                    ca.horzcat(body[8], body[9], body[6]))
+    cx = _skew(c)
+    return ca.vertcat(ca.horzcat(m * ca.SX.eye(3), -m * cx), ca.horzcat(m * cx, Ig - m * (cx @ cx)))
+
+
+def free_body_acceleration_sx(body: ca.SX, gravity_mps2: ca.SX, R: ca.SX, nu: ca.SX, wrench_local: ca.SX,
+                              Y_inv: ca.SX | None = None) -> ca.SX:
     """Spatial acceleration (6,) in the body frame of one free rigid body (what ``pin.aba``
     gives for the free-flyer foot): the Newton–Euler equations about the body origin,
     Y a = f − ν ×* (Y ν) + Y (Rᵀg, 0), Eq. (D.12) / (D.16) for a single unconstrained body
@@ -115,16 +129,15 @@ def free_body_acceleration_sx(body: ca.SX, gravity_mps2: ca.SX, R: ca.SX, nu: ca
         Body-frame linear velocity of the origin and angular velocity.
     wrench_local : SX, shape (6,)
         External force and moment about the origin, body frame.
+    Y_inv : SX, shape (6, 6), optional
+        Y⁻¹ if already known (it is constant: the step computes it once, not at every
+        evaluation of the plant); else the 6 × 6 system is solved here.
     """
-    m, c = body[0], body[1:4]
-    Ig = ca.vertcat(ca.horzcat(body[4], body[7], body[8]), ca.horzcat(body[7], body[5], body[9]),
-                    ca.horzcat(body[8], body[9], body[6]))
-    cx = _skew(c)
-    Y = ca.vertcat(ca.horzcat(m * ca.SX.eye(3), -m * cx), ca.horzcat(m * cx, Ig - m * (cx @ cx)))
+    Y = spatial_inertia_sx(body)
     v, w = nu[:3], nu[3:]
     h = Y @ nu
     bias = ca.vertcat(ca.cross(w, h[:3]), ca.cross(v, h[:3]) + ca.cross(w, h[3:]))
-    a = ca.solve(Y, wrench_local - bias)
+    a = ca.solve(Y, wrench_local - bias) if Y_inv is None else Y_inv @ (wrench_local - bias)
     return a + ca.vertcat(R.T @ gravity_mps2, ca.SX.zeros(3))
 
 
@@ -157,7 +170,7 @@ def _rotation(R0: ca.SX, theta: ca.SX) -> ca.SX:
     return ca.reshape(R0, 3, 3) @ exp3_sx(theta)
 
 
-def _plant_sx(x, ankle, body, gravity, R0, spheres, contact, impact, touching):
+def _plant_sx(x, ankle, body, gravity, R0, spheres, contact, impact, touching, Y_inv=None):
     """ẋ = f(x, t) of :func:`gaitlib.foot_contact.simulate_ekf`: ż = (R ν_lin, Jr(θ)⁻¹ ν_ang),
     ν̇ = free-body acceleration under ankle + contact wrench (Eq. D.13 / D.19 without the gain)."""
     p, theta, nu = x[0:3], x[3:6], x[6:12]
@@ -166,23 +179,38 @@ def _plant_sx(x, ankle, body, gravity, R0, spheres, contact, impact, touching):
     vl, w = Rw @ nu[:3], Rw @ nu[3:]
     g = ankle + contact_wrench_sx(spheres, contact, Rw, p, vl, w, impact, touching)
     local = ca.vertcat(Rw.T @ g[:3], Rw.T @ g[3:])
-    a = free_body_acceleration_sx(body, gravity, Rw, nu, local)
+    a = free_body_acceleration_sx(body, gravity, Rw, nu, local, Y_inv)
     return ca.vertcat(vl, jlog3_exp_sx(theta) @ nu[3:], a)
 
 
-def foot_plant_function(n_spheres: int) -> ca.Function:
+_PLANT_IN = ["x", "ankle", "body", "gravity", "R0", "spheres", "contact", "impact", "touching"]
+
+
+def foot_plant_function(n_spheres: int, *, jacobian: bool = True, inertia_inverse: bool = False) -> ca.Function:
     """``foot_plant(x, ankle, body, gravity, R0, spheres, contact, impact, touching) -> (xdot, F)``:
-    the plant f (12,) and its exact Jacobian F = ∂f/∂x (12, 12), Eq. (D.21), uncompiled (SX)."""
+    the plant f (12,) and its exact Jacobian F = ∂f/∂x (12, 12), Eq. (D.21), uncompiled (SX).
+
+    ``jacobian=False`` drops F; ``inertia_inverse=True`` adds a last input ``Y_inv`` (6, 6), the
+    inverse spatial inertia (:func:`spatial_inertia_sx`), instead of solving with Y inside.
+    """
     S = int(n_spheres)
     x, ankle = ca.SX.sym("x", 12), ca.SX.sym("ankle", 6)
     body, gravity, R0 = ca.SX.sym("body", 10), ca.SX.sym("gravity", 3), ca.SX.sym("R0", 9)
     spheres, contact = ca.SX.sym("spheres", 6, S), ca.SX.sym("contact", 2)
     impact, touching = ca.SX.sym("impact", S), ca.SX.sym("touching", S)
-    f = _plant_sx(x, ankle, body, gravity, R0, spheres, contact, impact, touching)
-    return ca.Function("foot_plant", [x, ankle, body, gravity, R0, spheres, contact, impact, touching],
-                       [f, ca.jacobian(f, x)],
-                       ["x", "ankle", "body", "gravity", "R0", "spheres", "contact", "impact", "touching"],
-                       ["xdot", "F"])
+    args, names = [x, ankle, body, gravity, R0, spheres, contact, impact, touching], list(_PLANT_IN)
+    Y_inv = None
+    if inertia_inverse:
+        Y_inv = ca.SX.sym("Y_inv", 6, 6)
+        args, names = args + [Y_inv], names + ["Y_inv"]
+    f = _plant_sx(x, ankle, body, gravity, R0, spheres, contact, impact, touching, Y_inv)
+    outs, onames = ([f, ca.jacobian(f, x)], ["xdot", "F"]) if jacobian else ([f], ["xdot"])
+    return ca.Function("foot_plant" if jacobian else "foot_plant_rhs", args, outs, names, onames)
+
+
+def _inertia_inverse_function() -> ca.Function:
+    body = ca.SX.sym("body", 10)
+    return ca.Function("spatial_inertia_inverse", [body], [ca.inv(spatial_inertia_sx(body))], ["body"], ["Y_inv"])
 
 
 def _accept_function(S: int) -> ca.Function:
@@ -207,15 +235,16 @@ def _solve_function(n: int, m: int) -> ca.Function:
     return ca.Function(f"solve_{n}x{m}", [A, B], [ca.solve(A, B)], ["A", "B"], ["X"])
 
 
-def ekf_step_function(n_spheres: int, *, n_newton: int = N_NEWTON) -> ca.Function:
+def ekf_step_function(n_spheres: int, *, n_newton: int = N_NEWTON, n_exact: int = N_EXACT) -> ca.Function:
     """One step of the EKF-controlled foot simulation as one CasADi function (uncompiled).
 
     ``fda_ekf_step(x, P, impact, touching, ankle0, ankle1, y1, h, body, gravity, R0, spheres,
     contact, noise) -> (x1, P1, impact1, touching1, wrench1, newton_update)``
 
     * prediction x⁻ by the implicit trapezoidal rule x⁻ = x + (h/2)(f(x, t) + f(x⁻, t + h))
-      (Eq. 3.77), ``n_newton`` Newton iterations from x + h f(x) with the exact tangent
-      I − (h/2) F(x⁻) (Eq. 3.80–3.81);
+      (Eq. 3.77), ``n_newton`` Newton iterations from x + h f(x) (Eq. 3.80–3.81): the first
+      ``n_exact`` with the exact tangent I − (h/2) F(x⁻) at the iterate, the rest with the last
+      of those tangents, inverted once (chord iterations: one evaluation of f each);
     * P⁻ = Φ P Φᵀ + Q h, Φ = (I − hF/2)⁻¹(I + hF/2), F = ∂f/∂x at x (Eq. D.21);
     * K = P⁻Hᵀ(HP⁻Hᵀ + R/h)⁻¹, x₁ = x⁻ + K(y₁ − Hx⁻), P₁ = (I − KH)P⁻, H = [I 0] (Eq. 6.22, 6.24);
       the sampled-data form of Eq. (6.19)–(6.21) exactly as :func:`gaitlib.ekf.sampled_ekf_step`;
@@ -225,7 +254,10 @@ def ekf_step_function(n_spheres: int, *, n_newton: int = N_NEWTON) -> ca.Functio
     the last Newton iteration.
     """
     S = int(n_spheres)
-    plant = foot_plant_function(S)
+    if not 1 <= int(n_exact) <= int(n_newton):
+        raise ValueError(f"need 1 ≤ n_exact ≤ n_newton, got n_exact={n_exact}, n_newton={n_newton}")
+    plant = foot_plant_function(S, inertia_inverse=True)
+    rhs = foot_plant_function(S, jacobian=False, inertia_inverse=True)
     accept = _accept_function(S)
     solve12, solve6 = _solve_function(12, 1), _solve_function(6, 12)
     solve12m = _solve_function(12, 12)
@@ -235,15 +267,26 @@ def ekf_step_function(n_spheres: int, *, n_newton: int = N_NEWTON) -> ca.Functio
     ankle0, ankle1, y1, h = M("ankle0", 6), M("ankle1", 6), M("y1", 6), M("h")
     body, gravity, R0 = M("body", 10), M("gravity", 3), M("R0", 9)
     spheres, contact, noise = M("spheres", 6, S), M("contact", 2), M("noise", 18)
-    common = (body, gravity, R0, spheres, contact, impact, touching)
+    Y_inv = _inertia_inverse_function()(body)
+    common = (body, gravity, R0, spheres, contact, impact, touching, Y_inv)
     f0, F0 = plant(x, ankle0, *common)
     I12 = ca.MX.eye(12)
     xm = x + h * f0
     dx = ca.MX.zeros(12)
-    for _ in range(int(n_newton)):
-        f1, F1 = plant(xm, ankle1, *common)
+    A_inv = None
+    for it in range(int(n_newton)):
+        if it < int(n_exact):
+            f1, F1 = plant(xm, ankle1, *common)
+            A = I12 - 0.5 * h * F1
+        else:
+            f1 = rhs(xm, ankle1, *common)
         r = xm - x - 0.5 * h * (f0 + f1)
-        dx = solve12(I12 - 0.5 * h * F1, -r)
+        if it < int(n_exact) - 1 or int(n_exact) == int(n_newton):
+            dx = solve12(A, -r)
+        else:
+            if A_inv is None:
+                A_inv = solve12m(A, I12)
+            dx = -(A_inv @ r)
         xm = xm + dx
     Phi = solve12m(I12 - 0.5 * h * F0, I12 + 0.5 * h * F0)
     Pm = Phi @ P @ Phi.T + ca.diag(noise[:12]) * h
@@ -325,6 +368,7 @@ class CompiledEKF:
     step: ca.Function
     n_spheres: int
     n_newton: int
+    n_exact: int
     compile_seconds: float
     cached: bool
     compiled: bool
@@ -337,21 +381,23 @@ class CompiledEKF:
         return _MAPACCUM[key]
 
 
-_COMPILED: dict[tuple[int, int, bool], CompiledEKF] = {}
+_COMPILED: dict[tuple[int, int, int, bool], CompiledEKF] = {}
 _MAPACCUM: dict[tuple[int, int], ca.Function] = {}
 
 
-def compiled_ekf_step(n_spheres: int, *, n_newton: int = N_NEWTON, compile: bool = True) -> CompiledEKF:
+def compiled_ekf_step(n_spheres: int, *, n_newton: int = N_NEWTON, n_exact: int | None = None,
+                      compile: bool = True) -> CompiledEKF:
     """:func:`ekf_step_function` compiled once per process (``compile=False``: CasADi's own
-    virtual machine, no gcc)."""
-    key = (int(n_spheres), int(n_newton), bool(compile))
+    virtual machine, no gcc). ``n_exact`` defaults to min(:data:`N_EXACT`, ``n_newton``)."""
+    n_exact = min(N_EXACT, int(n_newton)) if n_exact is None else int(n_exact)
+    key = (int(n_spheres), int(n_newton), n_exact, bool(compile))
     if key not in _COMPILED:
         t0 = time.perf_counter()
-        fun = ekf_step_function(n_spheres, n_newton=n_newton)
+        fun = ekf_step_function(n_spheres, n_newton=n_newton, n_exact=n_exact)
         if compile:
-            step, secs, cached = compile_function(fun)
-            secs = time.perf_counter() - t0
+            step, _, cached = compile_function(fun)
         else:
-            step, secs, cached = fun, time.perf_counter() - t0, False
-        _COMPILED[key] = CompiledEKF(step, int(n_spheres), int(n_newton), secs, cached, bool(compile))
+            step, cached = fun, False
+        _COMPILED[key] = CompiledEKF(step, int(n_spheres), int(n_newton), n_exact, time.perf_counter() - t0, cached,
+                                     bool(compile))
     return _COMPILED[key]

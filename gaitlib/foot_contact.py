@@ -449,7 +449,7 @@ def _series(st: Stance, t: np.ndarray) -> np.ndarray:
 
 def simulate_ekf_compiled(st: Stance, spheres: FootSpheres, *, Q_diag: Sequence[float] = EKF_Q_DEFAULT,
                           R_diag: Sequence[float] = R_DIAG, step_s: float = 1e-3, tol: float = 1e-8,
-                          n_newton: int | None = None, compile: bool = True) -> EKFRun:
+                          n_newton: int | None = None, n_exact: int | None = None, compile: bool = True) -> EKFRun:
     """:func:`simulate_ekf` by the compiled CasADi plant and EKF step of :mod:`gaitlib.foot_casadi`
     (same model, Eq. 6.17–6.25 / Appendix D, exact F instead of finite differences; the whole
     stance is one call of the step's ``mapaccum``). ``EKFRun.iterations`` holds the fixed number
@@ -462,6 +462,8 @@ def simulate_ekf_compiled(st: Stance, spheres: FootSpheres, *, Q_diag: Sequence[
         reference's criterion).
     n_newton : int, optional
         Newton iterations per step (default :data:`gaitlib.foot_casadi.N_NEWTON`).
+    n_exact : int, optional
+        Of those, how many with the exact tangent (:func:`gaitlib.foot_casadi.ekf_step_function`).
     compile : bool
         False: run the step in CasADi's virtual machine (no gcc; slower).
 
@@ -477,7 +479,8 @@ def simulate_ekf_compiled(st: Stance, spheres: FootSpheres, *, Q_diag: Sequence[
     zm = st.measured_z()
     y = CubicSpline(st.t_s, zm, axis=0)(t)
     S = len(spheres.radius_m)
-    ekf = FK.compiled_ekf_step(S, n_newton=FK.N_NEWTON if n_newton is None else n_newton, compile=compile)
+    ekf = FK.compiled_ekf_step(S, n_newton=FK.N_NEWTON if n_newton is None else n_newton, n_exact=n_exact,
+                               compile=compile)
     x0 = np.concatenate([zm[0], st.v[0]])
     forces = FootContactForces(spheres, st.t_s, st.ankle_wrench)
     forces.reset(t[0], _q_of(x0[:6], st.R0), x0[6:])
