@@ -231,8 +231,38 @@ def _accept_function(S: int) -> ca.Function:
 
 
 def _solve_function(n: int, m: int) -> ca.Function:
+    """X = A⁻¹B by CasADi's symbolic QR (any non-singular A)."""
     A, B = ca.SX.sym("A", n, n), ca.SX.sym("B", n, m)
     return ca.Function(f"solve_{n}x{m}", [A, B], [ca.solve(A, B)], ["A", "B"], ["X"])
+
+
+def _lu_solve_function(n: int, m: int) -> ca.Function:
+    """X = A⁻¹B by Gaussian elimination without pivoting (fewer operations than the QR). Only
+    for the Newton matrix I − (h/2)F, whose leading blocks are near the identity at h = 1 ms; an
+    inaccurate direction there cannot pass unnoticed, as Newton would then not converge."""
+    A, B = ca.SX.sym("A", n, n), ca.SX.sym("B", n, m)
+    a = [[A[i, j] for j in range(n)] for i in range(n)]
+    b = [[B[i, j] for j in range(m)] for i in range(n)]
+    for k in range(n):
+        inv = 1 / a[k][k]
+        for i in range(k + 1, n):
+            lik = a[i][k] * inv
+            for j in range(k + 1, n):
+                a[i][j] = a[i][j] - lik * a[k][j]
+            for j in range(m):
+                b[i][j] = b[i][j] - lik * b[k][j]
+    x = [[None] * m for _ in range(n)]
+    for i in reversed(range(n)):
+        for j in range(m):
+            acc = b[i][j]
+            for k in range(i + 1, n):
+                acc = acc - a[i][k] * x[k][j]
+            x[i][j] = acc / a[i][i]
+    return ca.Function(f"lu_solve_{n}x{m}", [A, B], [ca.vertcat(*[ca.horzcat(*row) for row in x])], ["A", "B"], ["X"])
+
+
+#: Newton's linear solver: "lu" (:func:`_lu_solve_function`) or "qr" (:func:`_solve_function`).
+NEWTON_SOLVER = "lu"
 
 
 def ekf_step_function(n_spheres: int, *, n_newton: int = N_NEWTON, n_exact: int = N_EXACT) -> ca.Function:
@@ -259,7 +289,8 @@ def ekf_step_function(n_spheres: int, *, n_newton: int = N_NEWTON, n_exact: int 
     plant = foot_plant_function(S, inertia_inverse=True)
     rhs = foot_plant_function(S, jacobian=False, inertia_inverse=True)
     accept = _accept_function(S)
-    solve12, solve6 = _solve_function(12, 1), _solve_function(6, 12)
+    solve12 = (_lu_solve_function if NEWTON_SOLVER == "lu" else _solve_function)(12, 1)
+    solve6 = _solve_function(6, 12)
     solve12m = _solve_function(12, 12)
     M = ca.MX.sym
     x, P = M("x", 12), M("P", 12, 12)
