@@ -26,6 +26,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import cProfile  # noqa: E402
 import pstats  # noqa: E402
+import resource  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
@@ -70,18 +71,24 @@ def _profile_one(problem: FC.FDAProblem, x: np.ndarray, repeat: int = 5) -> dict
     for (_fname, _line, func), (_cc, _nc, _tt, ct, _callers) in stats.stats.items():
         if func == "objective":
             total = ct / repeat
-        key = _PARTS.get(func)
+        key = _PARTS.get("Function_call" if "Function_call" in func else func)
         if key and (func != "__init__" or "_cubic" in _fname):
             parts[key] = parts.get(key, 0.0) + ct / repeat
     parts["other Python"] = total - sum(parts.values())
     return parts
 
 
+def _cpu_s() -> float:
+    """CPU seconds (user + system) of this process and of its finished, joined children."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def main(workers: int = 2, evals: int = 10000, side: str = "right") -> None:
     load_start = os.getloadavg()
     os.environ.setdefault("GAITLIB_CASADI_CACHE", tempfile.mkdtemp(prefix="gaitlib-casadi-bench-"))
     # ---- the identification as a user runs it: setup + compile + CMA-ES -------------------
-    t_all = time.perf_counter()
+    t_all, cpu_all = time.perf_counter(), _cpu_s()
     tc = C.prepare_trial(run_ida(load_trial(trial_path())))
     out = read_results("benchmarks_contact")
     ida_fit = C.Identification.from_record(out["normal_fit"]["fit"])
@@ -91,11 +98,12 @@ def main(workers: int = 2, evals: int = 10000, side: str = "right") -> None:
     setup_s = time.perf_counter() - t_all
     ekf = FK.compiled_ekf_step(len(problem.layout.spheres))
     compile_s = ekf.compile_seconds
-    t_fit = time.perf_counter()
+    t_fit, cpu_fit = time.perf_counter(), _cpu_s()
     with ProcessPoolExecutor(workers) as ex:
         fit = FC.fda_identify(problem, max_evaluations=evals, seed=1, x0=x0, executor=ex, chunks=workers)
     fit_wall_s = time.perf_counter() - t_fit
     identification_s = time.perf_counter() - t_all
+    fit_cpu_s, identification_cpu_s = _cpu_s() - cpu_fit, _cpu_s() - cpu_all
     load_fit = os.getloadavg()
     # ---- one simulation: cost, parts, the reference ----------------------------------------
     one_s, run0 = _min_time(lambda: problem.simulate(x0))
@@ -156,6 +164,9 @@ def main(workers: int = 2, evals: int = 10000, side: str = "right") -> None:
         "newton_iterations_per_step": float(run0.iterations.mean()),
         "profile_cumulative_s": parts,
         "seconds_per_evaluation_in_fit": fit_wall_s * workers / max(fit.evaluations, 1),
+        "cpu_seconds": {"identification": identification_cpu_s, "cma_es": fit_cpu_s,
+                        "per_evaluation_in_fit": fit_cpu_s / max(fit.evaluations, 1),
+                        "note": "user + system of all processes; / workers = the wall time on idle cores"},
         "load_average_1_5_15": {"start": list(load_start), "after_fit": list(load_fit)},
         "start": {"x": x0.tolist(), "nrmse": dict(zip(C.COMPONENTS, map(float, e0))),
                   "scores": FC.run_scores(st, run0)},
@@ -175,7 +186,8 @@ def main(workers: int = 2, evals: int = 10000, side: str = "right") -> None:
     print(f"identification {identification_s:.1f} s ({fit.evaluations} evaluations; setup {setup_s:.1f} s, "
           f"compile {compile_s:.1f} s, CMA-ES {fit_wall_s:.1f} s); one simulation {1000 * one_s:.1f} ms vs reference "
           f"{ref_s:.2f} s ({ref_s / one_s:.0f}×); NRMSE Fz {e[2]:.3f} Mx {e[3]:.3f} My {e[4]:.3f}; "
-          f"position RMSE {pos_mm.round(2).tolist()} mm; load {load_start} → {load_fit}")
+          f"position RMSE {pos_mm.round(2).tolist()} mm; CPU {identification_cpu_s:.0f} s (CMA-ES {fit_cpu_s:.0f} s); "
+          f"load {load_start} → {load_fit}")
 
 
 def pd_only(side: str = "right") -> None:

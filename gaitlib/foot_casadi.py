@@ -14,11 +14,14 @@ and compiled by gcc once per process (the shared object is cached on disk by the
 source). A stance is then one call of that step's ``mapaccum``: the loop over the steps runs in
 CasADi, not in Python.
 
-Differences from the reference, all below the tolerance of its Newton iteration: Newton uses the
-exact Jacobian at every iterate (the reference: the frozen start-of-step F, refreshed once) and
-runs a fixed number of iterations whose last update is returned, so the caller can reject a step
-that did not converge as the reference does; the covariance uses the exact F at the step's start
-(the reference: forward differences).
+Differences from the reference: Newton uses the exact Jacobian at every iterate (the reference:
+the frozen start-of-step F, refreshed once), its direction by Gaussian elimination, and runs a
+fixed number of iterations whose last update is returned, so the caller rejects a step that did
+not converge by the reference's criterion; the covariance uses the exact F at the step's start
+(the reference: forward differences, whose error is what separates the two trajectories — it
+shrinks with the reference's difference step, ``tests/test_foot_casadi.py``). The exact Newton
+also converges on candidates where the reference's frozen-F iteration gives up (a
+:class:`gaitlib.foot_contact.FDAProblem` then scores them instead of failing them).
 
 Inputs, all SI, lab frame unless stated: ``body`` = (m (kg), c (3, m, foot frame), I_G (6: xx,
 yy, zz, xy, xz, yz, kg·m² about the COM, foot frame)), gravity (3, m/s²), R₀ (9, column-major),
@@ -40,12 +43,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
-import numpy as np
 
 from gaitlib.errors import GaitlibError
 
-__all__ = ["CompiledEKF", "CompileError", "N_EXACT", "N_NEWTON", "spatial_inertia_sx", "contact_wrench_sx", "ekf_step_function", "exp3_sx",
-           "foot_plant_function", "free_body_acceleration_sx", "jlog3_exp_sx", "compiled_ekf_step"]
+__all__ = ["CompiledEKF", "CompileError", "N_EXACT", "N_NEWTON", "NEWTON_SOLVER", "cache_dir", "compile_function",
+           "compiled_ekf_step", "contact_wrench_sx", "ekf_step_function", "exp3_sx", "foot_plant_function",
+           "free_body_acceleration_sx", "jlog3_exp_sx", "spatial_inertia_sx"]
 
 #: Newton iterations of the trapezoidal prediction (exact Jacobian each time); the last update is
 #: returned and checked by the caller against the reference's tolerance.

@@ -21,6 +21,14 @@ Memory
     δ̇₀ of Eq. (6.5) — each sphere's indentation rate when its contact began — is state of the
     contact model: it is updated when a step is accepted (:meth:`FootContactForces.accept`,
     called by :func:`gaitlib.fdyn.integrate_trapezoidal` and by :func:`simulate_ekf`).
+Two implementations of the EKF-controlled stance
+    :func:`simulate_ekf` is the reference: Pinocchio ABA for the plant, F = ∂f/∂x by forward
+    differences, the step loop in Python (seconds per stance).
+    :func:`simulate_ekf_compiled` runs the same model and filter as one compiled CasADi function
+    per step (:mod:`gaitlib.foot_casadi`: exact F, the stance as the step's ``mapaccum``; tens of
+    ms per stance after a one-off code generation + gcc of a few seconds per process, cached on
+    disk). :class:`FDAProblem` uses it unless ``compiled=False``; ``tests/test_foot_casadi.py``
+    checks it against the reference, ``benchmarks/contact_fda.py`` records both costs.
 
 Conventions as in :mod:`gaitlib` (lab X forward, Y left, Z up; SI units).
 
