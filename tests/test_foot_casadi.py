@@ -201,3 +201,15 @@ def test_fda_problem_scores_alike_on_both_paths():
     np.testing.assert_allclose(e_fast, e_ref, rtol=1e-3)   # the reference's default FD step (1e-6) sets this
     assert fast.objective(x[None])[0] == pytest.approx(ref.objective(x[None])[0], rel=1e-3)
     assert np.all(fast.simulate(x).iterations == FK.N_NEWTON)
+
+
+def test_bad_options_and_compiler_failures_are_reported(tmp_path, monkeypatch):
+    with pytest.raises(ValueError, match="n_exact"):
+        FK.ekf_step_function(4, n_newton=3, n_exact=4)
+    monkeypatch.setenv("GAITLIB_CASADI_CACHE", str(tmp_path))
+    x = ca.SX.sym("x")
+    with pytest.raises(FK.CompileError, match="gcc failed on square.c"):
+        FK.compile_function(ca.Function("square", [x], [x * x]), flags=("-fno-such-flag-xyz",))
+    compiled, _, cached = FK.compile_function(ca.Function("square", [x], [x * x]))
+    assert not cached and float(compiled(3.0)) == 9.0
+    assert FK.compile_function(ca.Function("square", [x], [x * x]))[2]      # second time: from the disk cache
