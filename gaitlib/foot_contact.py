@@ -53,6 +53,7 @@ from scipy.interpolate import CubicSpline
 from gaitlib import contact as C
 from gaitlib import ekf as E
 from gaitlib import fdyn
+from gaitlib import foot_casadi as FK
 from gaitlib.foot_dynamics import ankle_wrench, foot_model_from_trial, foot_state
 
 __all__ = ["simulate_ekf_compiled", "EKFRun", "FAILED_OBJECTIVE", "FDAProblem", "fda_layout", "ida_start", "open_loop_drift", "run_scores", "simulate_pd", "FootContactForces", "FootSpheres", "Stance", "clean_stances", "contact_wrench",
@@ -480,8 +481,6 @@ def simulate_ekf_compiled(st: Stance, spheres: FootSpheres, *, Q_diag: Sequence[
     gaitlib.ekf.EKFDivergedError
         If a step has not converged or the state became non-finite.
     """
-    from gaitlib import foot_casadi as FK
-
     t0 = time.perf_counter()
     t = _grid(st, step_s)
     zm = st.measured_z()
@@ -496,7 +495,7 @@ def simulate_ekf_compiled(st: Stance, spheres: FootSpheres, *, Q_diag: Sequence[
     impact0 = np.nan_to_num(forces.impact, nan=0.0)
     Rq0 = pin.Quaternion(_q_of(x0[:6], st.R0)[3:7]).toRotationMatrix()
     w0 = contact_wrench(spheres, Rq0, x0[:3], Rq0 @ x0[6:9], Rq0 @ x0[9:], forces.impact)
-    inertia = st.model.inertias[1]
+    inertia = st.model.inertias[1]   # the free foot's only body (gaitlib.foot_dynamics.build_foot_model)
     Ig = inertia.inertia
     body = np.concatenate([[inertia.mass], inertia.lever, [Ig[0, 0], Ig[1, 1], Ig[2, 2], Ig[0, 1], Ig[0, 2], Ig[1, 2]]])
     sph = np.vstack([spheres.centre_local_m.T, spheres.radius_m, spheres.K_N_m1_5, spheres.c_r])
