@@ -24,9 +24,11 @@ import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+import atexit  # noqa: E402
 import cProfile  # noqa: E402
 import pstats  # noqa: E402
 import resource  # noqa: E402
+import shutil  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
@@ -86,7 +88,10 @@ def _cpu_s() -> float:
 
 def main(workers: int = 2, evals: int = 10000, side: str = "right") -> None:
     load_start = os.getloadavg()
-    os.environ.setdefault("GAITLIB_CASADI_CACHE", tempfile.mkdtemp(prefix="gaitlib-casadi-bench-"))
+    if "GAITLIB_CASADI_CACHE" not in os.environ:   # a fresh cache, so that the compilation is timed
+        fresh = tempfile.mkdtemp(prefix="gaitlib-casadi-bench-")
+        os.environ["GAITLIB_CASADI_CACHE"] = fresh
+        atexit.register(shutil.rmtree, fresh, ignore_errors=True)
     # ---- the identification as a user runs it: setup + compile + CMA-ES -------------------
     t_all, cpu_all = time.perf_counter(), _cpu_s()
     tc = C.prepare_trial(run_ida(load_trial(trial_path())))
