@@ -382,15 +382,30 @@ def solve_consistency(
     tol: float = 1e-8,
     max_iter: int = 50,
     damping: float = 1e-10,
+    batched: bool | None = None,
 ) -> ConsistencyResult:
     """Weighted least-squares configuration per frame (Pinocchio counterpart of Eq. 4.1).
 
     Minimises ``½ Σ w_i ‖r_i(q)‖²`` with point residuals ``r = p_model − p_target`` (m) and
     axis residuals ``r = ℓ · log₃(R_targetᵀ R_model)`` (ℓ = ``axis_length_m``), by damped
     Gauss–Newton on the configuration manifold (``pin.integrate``), Jacobians from
-    ``pin.computeFrameJacobian`` (``Jlog₃`` for the rotations). Each frame starts from the
-    previous solution. Stops when ‖Δq‖ < ``tol`` (thesis ε = 1e-8); frames that reach ``max_iter`` are flagged
-    and reported in a :class:`ConsistencyWarning`.
+    ``pin.computeFrameJacobian`` (``Jlog₃`` for the rotations). Stops when ‖Δq‖ < ``tol``
+    (thesis ε = 1e-8); frames that reach ``max_iter`` are flagged and reported in a
+    :class:`ConsistencyWarning`.
+
+    Two solvers of the same per-frame problem (same residuals, Jacobians, damping and stopping
+    rule; their solutions agree to the tolerance):
+
+    * frame by frame (``batched=False``; the default when ``q0`` is given or for fewer than
+      8 frames, e.g. a stream's single frame): each frame starts from the previous solution,
+      Pinocchio's kinematics and Jacobians per iteration;
+    * all frames at once (``batched=True``; the default otherwise, for a free-flyer model
+      with spherical joints): every frame starts from the pose its own axes targets give
+      (each segment's rotation, the root at the first point target), and the Gauss–Newton
+      iterations run for all unconverged frames together as array operations (forward
+      kinematics, frame Jacobians and the normal equations in NumPy). Frames with a missing
+      target, a residual rotation near π or no convergence are then solved frame by frame,
+      starting from the previous frame's solution. Other joint types use the frame-by-frame solver.
 
     Parameters
     ----------
@@ -400,6 +415,8 @@ def solve_consistency(
     spec : tuple of Target
     q0 : ndarray (nq,), optional
         Start of the first frame; default: reference posture at the first root target.
+    batched : bool, optional
+        Choose the solver (see above); default automatic.
     """
     data = model.createData()
     n = len(targets.time_s)
@@ -408,12 +425,12 @@ def solve_consistency(
         if fid >= model.nframes:
             raise KeyError(f"model {model.name!r} has no frame {t.frame!r} (target {t.source})")
     sqrt_w = np.concatenate([np.full(3, np.sqrt(t.weight)) for t in spec])
-    if q0 is None:
+    root = next(t for t in spec if t.kind == "point")
+    q0_given = q0 is not None
+    if q0 is None and n:
         q0 = pin.neutral(model)
-        root = next(t for t in spec if t.kind == "point")
         p0 = targets.points[root.source]
         q0[:3] = p0[np.flatnonzero(np.isfinite(p0).all(axis=1))[0]]
-    q = np.array(q0, dtype=float)
     Q = np.zeros((n, model.nq))
     res_m = np.zeros(n)
     res_rad = np.zeros(n)
@@ -423,11 +440,20 @@ def solve_consistency(
         np.isfinite(targets.points[t.source]).all(axis=1) if t.kind == "point"
         else np.isfinite(targets.axes[t.source]).all(axis=(1, 2)) for t in spec])
     n_res = 3 * len(spec)
+    is_pt = np.repeat([t.kind == "point" for t in spec], 3)
     r = np.zeros(n_res)
     J = np.zeros((n_res, model.nv))
     eye = np.eye(model.nv)
     start = time.perf_counter()
-    for k in range(n):
+    tree = _tree(model)
+    if batched is None:
+        batched = not q0_given and n >= _BATCH_MIN_FRAMES
+    todo = np.arange(n)
+    if batched and tree is not None and n:
+        todo = _solve_all_frames(model, tree, targets, spec, fids, valid, sqrt_w, is_pt, Q, res_m, res_rad, iters,
+                                 conv, axis_length_m=axis_length_m, tol=tol, max_iter=max_iter, damping=damping)
+    for k in todo:  # frame by frame, each from the previous frame's solution
+        q = np.array(Q[k - 1] if k > 0 else q0, dtype=float)
         for it in range(1, max_iter + 1):
             pin.forwardKinematics(model, data, q)
             pin.updateFramePlacements(model, data)
@@ -454,10 +480,7 @@ def solve_consistency(
                 break
         iters[k] = it
         Q[k] = q
-        pt = [3 * i + j for i, t in enumerate(spec) if t.kind == "point" and valid[k, i] for j in range(3)]
-        ax = [3 * i + j for i, t in enumerate(spec) if t.kind == "axes" and valid[k, i] for j in range(3)]
-        res_m[k] = np.sqrt(np.mean(r[pt] ** 2)) if pt else np.nan
-        res_rad[k] = np.sqrt(np.mean((r[ax] / axis_length_m) ** 2)) if ax else np.nan
+        res_m[k], res_rad[k] = _residual_rms(r[None], valid[k:k + 1], is_pt, axis_length_m)
     elapsed = time.perf_counter() - start
     if not conv.all():
         bad = np.flatnonzero(~conv)
@@ -467,6 +490,285 @@ def solve_consistency(
     undetermined = {t.frame: ~valid[:, i] for i, t in enumerate(spec) if t.kind == "axes" and not valid[:, i].all()}
     return ConsistencyResult(q=Q, residual_rms_m=res_m, angle_rms_rad=res_rad, iterations=iters,
                              converged=conv, seconds_per_frame=elapsed / max(n, 1), undetermined=undetermined)
+
+
+def _residual_rms(r: np.ndarray, valid: np.ndarray, is_pt: np.ndarray, axis_length_m: float):
+    """Unweighted RMS of the valid point residuals (m) and axis residuals (rad) of rows
+    ``r`` (m, n_res); NaN where a frame has none."""
+    ok = np.repeat(valid, 3, axis=1)
+    pt, ax = ok & is_pt, ok & ~is_pt
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rm = np.sqrt(np.sum(np.where(pt, r, 0.0) ** 2, axis=1) / pt.sum(axis=1))
+        ra = np.sqrt(np.sum(np.where(ax, r / axis_length_m, 0.0) ** 2, axis=1) / ax.sum(axis=1))
+    return (rm[0], ra[0]) if len(r) == 1 else (rm, ra)
+
+
+# ------------------------------------------------------------- all frames at once (batched)
+
+#: Below this many frames (a stream's single frame, tiny tests) the frame-by-frame solver is used.
+_BATCH_MIN_FRAMES = 8
+#: Residual rotations larger than this (rad) are left to the frame-by-frame solver (log₃ near π).
+_BATCH_MAX_ANGLE_RAD = 3.0
+#: The batched solve forms and inverts the Gauss–Newton matrix JᵀWJ + λI at its first
+#: iterations only, then keeps it (chord method): the step still vanishes exactly where the
+#: gradient JᵀWr does, so the solution is the same; the convergence rate barely changes as
+#: the Jacobian hardly moves once the first steps are taken.
+_BATCH_NEW_HESSIAN_ITERATIONS = 2
+
+
+@dataclass(frozen=True)
+class _Tree:
+    """What the batched kinematics needs of a free-flyer + spherical-joint model."""
+
+    parents: tuple[int, ...]        # parent joint of joint j (index j − 1), 0 = universe
+    placement_R: np.ndarray         # (nj, 3, 3) joint placements in the parent joint frame
+    placement_t: np.ndarray         # (nj, 3)
+    idx_q: tuple[int, ...]
+    idx_v: tuple[int, ...]
+    support: tuple[tuple[int, ...], ...]  # joints from the root to joint j, inclusive
+
+
+def _tree(model: pin.Model) -> _Tree | None:
+    """The model's tree if it is a free-flyer root with identity placement followed by
+    spherical joints only (the trial and measured models), else None."""
+    nj = model.njoints - 1
+    if nj < 1 or model.joints[1].shortname() != "JointModelFreeFlyer" or not model.jointPlacements[1].isIdentity():
+        return None
+    if any(model.joints[j].shortname() != "JointModelSpherical" for j in range(2, model.njoints)):
+        return None
+    parents = tuple(int(model.parents[j]) for j in range(1, model.njoints))
+    support = []
+    for j in range(1, model.njoints):
+        chain, k = [], j
+        while k > 0:
+            chain.append(k)
+            k = int(model.parents[k])
+        support.append(tuple(reversed(chain)))
+    return _Tree(parents=parents,
+                 placement_R=np.array([model.jointPlacements[j].rotation for j in range(1, model.njoints)]),
+                 placement_t=np.array([model.jointPlacements[j].translation for j in range(1, model.njoints)]),
+                 idx_q=tuple(model.joints[j].idx_q for j in range(1, model.njoints)),
+                 idx_v=tuple(model.joints[j].idx_v for j in range(1, model.njoints)),
+                 support=tuple(support))
+
+
+def _skew_batch(w: np.ndarray) -> np.ndarray:
+    """[w]ₓ of each row of ``w`` (m, 3) → (m, 3, 3)."""
+    z = np.zeros(len(w))
+    return np.stack([np.stack([z, -w[:, 2], w[:, 1]], -1),
+                     np.stack([w[:, 2], z, -w[:, 0]], -1),
+                     np.stack([-w[:, 1], w[:, 0], z], -1)], -2)
+
+
+def _log3_batch(R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation vectors ω = log₃(R) (m, 3) and angles θ = |ω| (m,) of rotations (m, 3, 3)
+    below π (θ/(2 sin θ) · vee(R − Rᵀ); Taylor series near 0)."""
+    cos = np.clip(0.5 * (R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2] - 1.0), -1.0, 1.0)
+    theta = np.arccos(cos)
+    vee = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], -1)
+    small = theta < 1e-4
+    sin = np.sin(theta)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = np.where(small, 0.5 + theta**2 / 12.0, theta / (2.0 * np.where(small, 1.0, sin)))
+    return f[:, None] * vee, theta
+
+
+def _jlog3_batch(w: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Jacobian of log₃ (as ``pinocchio.Jlog3``): I + ½[ω]ₓ + c(θ)[ω]ₓ², c = 1/θ² − (1 + cos θ)/(2θ sin θ)."""
+    W = _skew_batch(w)
+    small = theta < 1e-4
+    t = np.where(small, 1.0, theta)
+    c = np.where(small, 1.0 / 12.0 + theta**2 / 720.0, 1.0 / t**2 - (1.0 + np.cos(t)) / (2.0 * t * np.sin(t)))
+    return np.eye(3) + 0.5 * W + c[:, None, None] * (W @ W)
+
+
+def _exp3_quaternion(w: np.ndarray) -> np.ndarray:
+    """Unit quaternions (x, y, z, w) of exp₃(ω) for rows of ``w`` (m, 3)."""
+    theta = np.linalg.norm(w, axis=1)
+    small = theta < 1e-6
+    s = np.where(small, 0.5 - theta**2 / 48.0, np.sin(0.5 * theta) / np.where(small, 1.0, theta))
+    return np.column_stack([s[:, None] * w, np.cos(0.5 * theta)])
+
+
+def _quaternion_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton products a ⊗ b of quaternions stored (x, y, z, w), (m, 4), normalised."""
+    av, aw, bv, bw = a[:, :3], a[:, 3:], b[:, :3], b[:, 3:]
+    out = np.column_stack([aw * bv + bw * av + np.cross(av, bv), aw * bw - np.sum(av * bv, axis=1, keepdims=True)])
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def _integrate_batch(tree: _Tree, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    """``pinocchio.integrate`` for every row: the free-flyer moves by exp₆ of its local
+    twist (p ← p + R·V(ω)·v, R ← R·exp₃(ω)), each spherical joint by R ← R·exp₃(ω)."""
+    from gaitlib.dynamics import _quaternion_matrices
+
+    q = q.copy()
+    v, w = dq[:, 0:3], dq[:, 3:6]
+    theta = np.linalg.norm(w, axis=1)
+    small = theta < 1e-6
+    t = np.where(small, 1.0, theta)
+    c1 = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(t)) / t**2)
+    c2 = np.where(small, 1.0 / 6.0 - theta**2 / 120.0, (t - np.sin(t)) / t**3)
+    W = _skew_batch(w)
+    Vv = v + c1[:, None] * np.einsum("nij,nj->ni", W, v) + c2[:, None] * np.einsum("nij,nj->ni", W @ W, v)
+    R0 = _quaternion_matrices(q[:, 3:7])
+    q[:, :3] += np.einsum("nij,nj->ni", R0, Vv)
+    q[:, 3:7] = _quaternion_product(q[:, 3:7], _exp3_quaternion(w))
+    for iq, iv in zip(tree.idx_q[1:], tree.idx_v[1:]):
+        q[:, iq:iq + 4] = _quaternion_product(q[:, iq:iq + 4], _exp3_quaternion(dq[:, iv:iv + 3]))
+    return q
+
+
+def _joint_placements_batch(tree: _Tree, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World rotations (n, nj, 3, 3) and origins (n, nj, 3) of every joint (index j − 1)
+    for configurations q (n, nq): the forward kinematics of ``pinocchio.forwardKinematics``
+    (``oMi``) for all frames at once."""
+    from gaitlib.dynamics import _quaternion_matrices
+
+    n, nj = len(q), len(tree.parents)
+    R = np.empty((n, nj, 3, 3))
+    p = np.empty((n, nj, 3))
+    R[:, 0] = _quaternion_matrices(q[:, 3:7])
+    p[:, 0] = q[:, :3]
+    for c in range(1, nj):
+        par = tree.parents[c] - 1
+        iq = tree.idx_q[c]
+        Rp = R[:, par] @ tree.placement_R[c]
+        R[:, c] = Rp @ _quaternion_matrices(q[:, iq:iq + 4])
+        p[:, c] = p[:, par] + R[:, par] @ tree.placement_t[c]
+    return R, p
+
+
+def _rotation_to_quaternion(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions (x, y, z, w), w ≥ 0, of rotations (m, 3, 3) (Shepperd's method:
+    the largest of the four diagonal combinations is the pivot)."""
+    m = len(R)
+    tr = R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2]
+    cand = np.column_stack([1 + 2 * R[:, 0, 0] - tr, 1 + 2 * R[:, 1, 1] - tr, 1 + 2 * R[:, 2, 2] - tr, 1 + tr])
+    k = np.argmax(cand, axis=1)
+    out = np.empty((m, 4))
+    s = 0.5 / np.sqrt(cand[np.arange(m), k])  # 1 / (4 · |component k|)
+    d = {  # off-diagonal combinations: 4·q_a·q_b
+        (0, 1): R[:, 1, 0] + R[:, 0, 1], (0, 2): R[:, 0, 2] + R[:, 2, 0], (1, 2): R[:, 2, 1] + R[:, 1, 2],
+        (0, 3): R[:, 2, 1] - R[:, 1, 2], (1, 3): R[:, 0, 2] - R[:, 2, 0], (2, 3): R[:, 1, 0] - R[:, 0, 1],
+    }
+    for piv in range(4):
+        rows = k == piv
+        if not rows.any():
+            continue
+        big = 0.5 * np.sqrt(cand[rows, piv])
+        out[rows, piv] = big
+        for other in range(4):
+            if other != piv:
+                out[rows, other] = d[tuple(sorted((piv, other)))][rows] * s[rows]
+    out *= np.where(out[:, 3:] < 0, -1.0, 1.0)
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def _initial_poses(model: pin.Model, tree: _Tree, targets: Targets, spec: tuple[Target, ...],
+                   fids: list[int]) -> np.ndarray:
+    """Start of the batched solve, (n, nq): each joint's world rotation from an axes target
+    of a frame on it (``R_joint = R_target · R_frameᵀ``; joints without one keep the
+    reference posture relative to their parent), the root origin at the first point target."""
+    n, nj = len(targets.time_s), len(tree.parents)
+    world: list[np.ndarray | None] = [None] * nj
+    for t, fid in zip(spec, fids):
+        f = model.frames[fid]
+        c = f.parentJoint - 1
+        if t.kind == "axes" and c >= 0 and world[c] is None:
+            world[c] = targets.axes[t.source] @ f.placement.rotation.T
+    q = np.tile(pin.neutral(model), (n, 1))
+    Rw = np.empty((n, nj, 3, 3))
+    for c in range(nj):
+        par = tree.parents[c] - 1
+        base = tree.placement_R[c] if par < 0 else Rw[:, par] @ tree.placement_R[c]
+        Rw[:, c] = world[c] if world[c] is not None else np.broadcast_to(base, (n, 3, 3))
+        rel = Rw[:, c] if par < 0 else np.swapaxes(base, -1, -2) @ Rw[:, c]
+        iq = tree.idx_q[c] + (3 if c == 0 else 0)
+        ok = np.isfinite(rel).all(axis=(1, 2))
+        q[ok, iq:iq + 4] = _rotation_to_quaternion(rel[ok])
+    root = next((t, fid) for t, fid in zip(spec, fids) if t.kind == "point")
+    f = model.frames[root[1]]
+    p = targets.points[root[0].source]
+    q[:, :3] = p - (Rw[:, 0] @ f.placement.translation if f.parentJoint == 1 else 0.0)
+    return q
+
+
+def _solve_all_frames(model: pin.Model, tree: _Tree, targets: Targets, spec: tuple[Target, ...], fids: list[int],
+                      valid: np.ndarray, sqrt_w: np.ndarray, is_pt: np.ndarray, Q: np.ndarray, res_m: np.ndarray,
+                      res_rad: np.ndarray, iters: np.ndarray, conv: np.ndarray, *, axis_length_m: float, tol: float,
+                      max_iter: int, damping: float) -> np.ndarray:
+    """The Gauss–Newton iterations of :func:`solve_consistency` (Eq. 4.1) for all frames at
+    once; fills ``Q``, ``res_m``, ``res_rad``, ``iters``, ``conv`` in place for the frames it
+    solves and returns the indices of the others (a target missing, a residual rotation
+    near π, or not converged) for the frame-by-frame solver.
+
+    Per frame the same problem as the frame-by-frame loop: point rows ``p_f − p_target`` with
+    the frame's world-aligned linear Jacobian (free-flyer: R for the translation, −[p − p₀]ₓR
+    for its local rotation; spherical joint c: −[p − p_c]ₓR_c), axis rows
+    ``ℓ·log₃(R_targetᵀ R_f)`` with ``ℓ·Jlog₃·R_fᵀ R_c``; Δq from the damped normal equations;
+    ``pinocchio.integrate``'s update (:func:`_integrate_batch`)."""
+    n, nv = len(targets.time_s), model.nv
+    frames = [model.frames[f] for f in fids]
+    fjoint = [f.parentJoint - 1 for f in frames]
+    fR = [f.placement.rotation for f in frames]
+    ft = [f.placement.translation for f in frames]
+    eligible = valid.all(axis=1)
+    q = _initial_poses(model, tree, targets, spec, fids)
+    active = np.flatnonzero(eligible)
+    tgt_pts = [targets.points[t.source] if t.kind == "point" else None for t in spec]
+    tgt_axT = [np.swapaxes(targets.axes[t.source], -1, -2) if t.kind == "axes" else None for t in spec]
+    eye = damping * np.eye(nv)
+    weight = sqrt_w**2
+    keep = H_inv = None
+    for it in range(1, max_iter + 1):
+        if not active.size:
+            break
+        m = active.size
+        qa = q[active]
+        R, p = _joint_placements_batch(tree, qa)
+        r = np.zeros((m, 3 * len(spec)))
+        J = np.zeros((m, 3 * len(spec), nv))
+        too_far = np.zeros(m, dtype=bool)
+        for i, t in enumerate(spec):
+            c = fjoint[i]
+            Rf = R[:, c] @ fR[i]
+            rows = slice(3 * i, 3 * i + 3)
+            if t.kind == "point":
+                pf = p[:, c] + R[:, c] @ ft[i]
+                r[:, rows] = pf - tgt_pts[i][active]
+                for a in tree.support[c]:
+                    b = a - 1
+                    iv = tree.idx_v[b] + (3 if b == 0 else 0)
+                    J[:, rows, iv:iv + 3] = -_skew_batch(pf - p[:, b]) @ R[:, b]
+                    if b == 0:
+                        J[:, rows, 0:3] = R[:, 0]
+            else:
+                w, theta = _log3_batch(tgt_axT[i][active] @ Rf)
+                too_far |= theta > _BATCH_MAX_ANGLE_RAD
+                r[:, rows] = axis_length_m * w
+                Jl = axis_length_m * _jlog3_batch(w, theta) @ np.swapaxes(Rf, -1, -2)
+                for a in tree.support[c]:
+                    b = a - 1
+                    iv = tree.idx_v[b] + (3 if b == 0 else 0)
+                    J[:, rows, iv:iv + 3] = Jl @ R[:, b]
+        JT = np.swapaxes(J, -1, -2)
+        if it <= _BATCH_NEW_HESSIAN_ITERATIONS:  # afterwards the chord step: same fixed point Jᵀ W r = 0
+            Jw = sqrt_w[:, None] * J
+            H_inv = np.linalg.inv(np.swapaxes(Jw, -1, -2) @ Jw + eye)
+        elif it > 1:
+            H_inv = H_inv[keep]
+        dq = -(H_inv @ (JT @ (weight * r)[:, :, None]))[:, :, 0]
+        q[active] = _integrate_batch(tree, qa, dq)
+        done = (np.linalg.norm(dq, axis=1) < tol) & ~too_far
+        iters[active] = it
+        res_m[active], res_rad[active] = _residual_rms(r, valid[active], is_pt, axis_length_m)
+        conv[active[done]] = True
+        Q[active[done]] = q[active[done]]
+        eligible[active[too_far]] = False
+        keep = ~done & ~too_far
+        active = active[keep]
+    return np.flatnonzero(~eligible | ~conv)
 
 
 # ----------------------------------------------------------------- independent coordinates
@@ -480,9 +782,15 @@ def independent_coordinates(model: pin.Model, q: np.ndarray) -> np.ndarray:
         Root-joint position (m), then the absolute angles (α, β, γ) of every segment in joint
         order (rad, ``S = Sγ·Sβ·Sα``, Eq. 3.18), unwrapped in time.
     """
-    data = model.createData()
     q = np.atleast_2d(q)
     nseg = model.njoints - 1
+    tree = _tree(model)
+    if tree is not None:  # forward kinematics of all frames at once (array operations)
+        R, _ = _joint_placements_batch(tree, q)
+        z = np.concatenate([q[:, :3], angles_from_rotation(R).reshape(len(q), 3 * nseg)], axis=1)
+        z[:, 3:] = np.unwrap(z[:, 3:], axis=0)
+        return z
+    data = model.createData()
     z = np.zeros((len(q), 3 + 3 * nseg))
     for k, qk in enumerate(q):
         pin.forwardKinematics(model, data, qk)

@@ -386,3 +386,21 @@ def subtree_newton_euler_torques(model, q: np.ndarray, v: np.ndarray, a: np.ndar
         iv = model.joints[j].idx_v
         tau[iv:iv + 3] = data.oMi[j].rotation.T @ M_tot
     return tau
+
+
+def independent_coordinates_per_frame(model: pin.Model, q: np.ndarray) -> np.ndarray:
+    """Thesis independent coordinates z (Section 4.3.2) with Pinocchio's own forward
+    kinematics, one ``forwardKinematics`` per frame (the implementation the array version of
+    :func:`gaitlib.consistency.independent_coordinates` replaces)."""
+    from gaitlib.model import angles_from_rotation
+
+    data = model.createData()
+    q = np.atleast_2d(q)
+    z = np.zeros((len(q), 3 + 3 * (model.njoints - 1)))
+    for k, qk in enumerate(q):
+        pin.forwardKinematics(model, data, qk)
+        z[k, :3] = data.oMi[1].translation
+        for j in range(1, model.njoints):
+            z[k, 3 * j:3 * j + 3] = angles_from_rotation(data.oMi[j].rotation)
+    z[:, 3:] = np.unwrap(z[:, 3:], axis=0)
+    return z

@@ -104,3 +104,92 @@ def test_real_trial_targets_and_subject_model(trial):
     assert 0.40 < subject.geometry.thigh_length_m < 0.48
     res = C.solve_consistency(subject.model, targets.select(slice(0, 50)))
     assert res.converged.all() and np.median(res.residual_rms_m) < 0.005
+
+
+# ---------------------------------------------------------------- batched (all frames at once)
+
+def _noisy_targets(model, *, n=60, seed=5, point_sd_m=0.004, axis_sd_rad=0.03):
+    """Targets of a smooth motion with noise on the points and on the axes (rotations)."""
+    _, q_true = _smooth_q(model, n=n, seed=seed)
+    targets = C.model_targets(model, q_true, C.TRIAL_TARGETS)
+    rng = np.random.default_rng(seed + 100)
+    points = {k: v + rng.normal(scale=point_sd_m, size=v.shape) for k, v in targets.points.items()}
+    axes = {k: np.array([R @ pin.exp3(rng.normal(scale=axis_sd_rad, size=3)) for R in v])
+            for k, v in targets.axes.items()}
+    return C.Targets(targets.time_s, points, axes)
+
+
+def _max_tangent_difference(model, qa, qb):
+    return max(np.abs(pin.difference(model, a, b)).max() for a, b in zip(qa, qb))
+
+
+def test_batched_solve_equals_frame_by_frame(model):
+    """Both solvers minimise the same per-frame objective from different starts: the
+    solutions agree to the stopping tolerance, and so do the residuals."""
+    targets = _noisy_targets(model)
+    seq = C.solve_consistency(model, targets, batched=False)
+    bat = C.solve_consistency(model, targets, batched=True)
+    assert seq.converged.all() and bat.converged.all()
+    assert _max_tangent_difference(model, seq.q, bat.q) < 1e-8
+    np.testing.assert_allclose(bat.residual_rms_m, seq.residual_rms_m, rtol=1e-6)
+    np.testing.assert_allclose(bat.angle_rms_rad, seq.angle_rms_rad, rtol=1e-6)
+    # it is the default for a whole trial without q0
+    default = C.solve_consistency(model, targets)
+    np.testing.assert_array_equal(default.q, bat.q)
+
+
+def test_batched_solve_hands_frames_with_missing_targets_to_the_frame_by_frame_solver(model):
+    targets = _noisy_targets(model, seed=6)
+    axes = dict(targets.axes)
+    axes["RS"] = axes["RS"].copy()
+    axes["RS"][20:25] = np.nan  # the right shank's orientation is not measured there
+    gappy = C.Targets(targets.time_s, targets.points, axes)
+    seq = C.solve_consistency(model, gappy, batched=False)
+    bat = C.solve_consistency(model, gappy, batched=True)
+    held = bat.undetermined_frames
+    assert held[20:25].all() and held.sum() == 5
+    assert _max_tangent_difference(model, seq.q[~held], bat.q[~held]) < 1e-8
+    # where the shank's axes are missing its spin about its own axis is fixed only by the
+    # damping (the pose is held, not measured; the chain gives NaN torques there)
+    assert _max_tangent_difference(model, seq.q[held], bat.q[held]) < 1e-5
+
+
+def test_batched_kinematics_match_pinocchio(model):
+    """Forward kinematics, integrate, log₃ / Jlog₃ and the quaternion of a rotation, array
+    versions against Pinocchio's own, on random configurations."""
+    rng = np.random.default_rng(7)
+    tree = C._tree(model)
+    q = np.array([pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq)) for _ in range(12)])
+    dq = rng.normal(scale=0.5, size=(12, model.nv))
+    dq[0] = 0.0
+    dq[1] *= 1e-8  # small-angle branches
+    R, p = C._joint_placements_batch(tree, q)
+    data = model.createData()
+    for k in range(12):
+        pin.forwardKinematics(model, data, q[k])
+        for j in range(1, model.njoints):
+            np.testing.assert_allclose(R[k, j - 1], data.oMi[j].rotation, atol=1e-14)
+            np.testing.assert_allclose(p[k, j - 1], data.oMi[j].translation, atol=1e-14)
+    q_new = C._integrate_batch(tree, q, dq)
+    for k in range(12):
+        assert np.abs(pin.difference(model, pin.integrate(model, q[k], dq[k]), q_new[k])).max() < 1e-13
+    w_true = rng.normal(scale=1.0, size=(12, 3))
+    w_true[0] = 1e-7 * w_true[0]
+    Rs = np.array([pin.exp3(w) for w in w_true])
+    w, theta = C._log3_batch(Rs)
+    J = C._jlog3_batch(w, theta)
+    for k in range(12):
+        np.testing.assert_allclose(w[k], pin.log3(Rs[k]), atol=1e-13)
+        np.testing.assert_allclose(J[k], pin.Jlog3(Rs[k]), atol=1e-12)
+    quat = C._rotation_to_quaternion(Rs)
+    for k in range(12):
+        np.testing.assert_allclose(pin.Quaternion(quat[k]).toRotationMatrix(), Rs[k], atol=1e-14)
+    assert (quat[:, 3] >= 0).all()
+
+
+def test_independent_coordinates_equal_the_per_frame_pinocchio_version(model):
+    from reference import independent_coordinates_per_frame
+
+    _, q = _smooth_q(model, n=50, seed=8)
+    np.testing.assert_allclose(C.independent_coordinates(model, q), independent_coordinates_per_frame(model, q),
+                               rtol=0, atol=1e-14)
