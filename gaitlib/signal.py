@@ -151,8 +151,15 @@ class SSAResult:
 
 
 def ssa_filter(x: np.ndarray, *, window: int = 10, n_components: int = 2, passes: int = 3) -> SSAResult:
-    """Sequential SSA filter (thesis Section 4.3.1): ``passes`` successive SSA reconstructions,
-    each applied to the output of the previous one.
+    """Sequential SSA filter (thesis Section 4.3.1, which numbers no equation for it):
+    ``passes`` successive SSA reconstructions, each applied to the output of the previous one.
+
+    Every series is treated as by :func:`ssa_pass`, but all series at once and through the
+    L × L lag-covariance matrix ``C = X Xᵀ`` of each trajectory matrix X (L × K) instead of
+    the SVD of X: C's eigenvectors are X's left singular vectors and its eigenvalues the
+    squared singular values, so the reconstruction ``U_r U_rᵀ X`` (the first r elementary
+    matrices ``Σ s_i u_i v_iᵀ``) is the same, to rounding, for a fraction of the work
+    (a batched 10 × 10 ``eigh`` instead of one L × K SVD per series and pass).
 
     Parameters
     ----------
@@ -172,17 +179,37 @@ def ssa_filter(x: np.ndarray, *, window: int = 10, n_components: int = 2, passes
     x = np.asarray(x, dtype=float)
     if np.isnan(x).any():
         raise ValueError("SSA input contains NaN; fill marker gaps first (gaitlib.io.fill_gaps)")
-    flat = x.reshape(len(x), -1)
-    out = flat.copy()
-    eig = np.zeros((passes, window, flat.shape[1]))
-    for j in range(flat.shape[1]):
-        series = flat[:, j]
-        for p in range(passes):
-            series, ev = ssa_pass(series, window=window, n_components=n_components)
-            eig[p, :, j] = ev
-        out[:, j] = series
+    N = len(x)
+    if not 1 < window < N:
+        raise ValueError(f"SSA window {window} must be between 2 and the series length − 1 ({N - 1})")
+    if not 1 <= n_components <= window:
+        raise ValueError(f"n_components {n_components} must be in [1, window = {window}]")
+    series = np.ascontiguousarray(x.reshape(N, -1).T)  # (n_series, N)
+    eig = np.zeros((passes, window, series.shape[0]))
+    for p in range(passes):
+        series, ev = _ssa_pass_all(series, window=window, n_components=n_components)
+        eig[p] = ev.T
     kept = eig[:, :n_components].sum(axis=1) / eig.sum(axis=1)
-    return SSAResult(filtered=out.reshape(x.shape), eigenvalues=eig, kept_fraction=kept)
+    return SSAResult(filtered=series.T.reshape(x.shape), eigenvalues=eig, kept_fraction=kept)
+
+
+def _ssa_pass_all(series: np.ndarray, *, window: int, n_components: int) -> tuple[np.ndarray, np.ndarray]:
+    """One SSA reconstruction of every row of ``series`` (n_series, N) by the eigenvectors of
+    the lag-covariance matrices (see :func:`ssa_filter`); returns the reconstructions
+    (n_series, N) and the eigenvalues (n_series, L), decreasing, clipped at 0."""
+    n_series, N = series.shape
+    K = N - window + 1
+    traj = np.lib.stride_tricks.sliding_window_view(series, K, axis=1)  # (n_series, L, K)
+    cov = traj @ np.swapaxes(traj, -1, -2)  # (n_series, L, L)
+    w, V = np.linalg.eigh(cov)  # ascending
+    U = V[:, :, ::-1][:, :, :n_components]  # leading eigenvectors (n_series, L, r)
+    approx = U @ (np.swapaxes(U, -1, -2) @ traj)  # (n_series, L, K)
+    out = np.zeros((n_series, N))
+    for i in range(window):  # average the anti-diagonals
+        out[:, i:i + K] += approx[:, i]
+    counts = np.minimum(np.minimum(np.arange(1, N + 1), window), np.arange(N, 0, -1))
+    counts = np.minimum(counts, K)
+    return out / counts, np.clip(w[:, ::-1], 0.0, None)
 
 
 @dataclass(frozen=True)

@@ -404,3 +404,21 @@ def independent_coordinates_per_frame(model: pin.Model, q: np.ndarray) -> np.nda
             z[k, 3 * j:3 * j + 3] = angles_from_rotation(data.oMi[j].rotation)
     z[:, 3:] = np.unwrap(z[:, 3:], axis=0)
     return z
+
+
+def ssa_filter_by_svd(x: np.ndarray, *, window: int, n_components: int, passes: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sequential SSA filter, one series and pass at a time by the SVD of its trajectory
+    matrix (:func:`gaitlib.signal.ssa_pass`): the implementation the lag-covariance version
+    of :func:`gaitlib.signal.ssa_filter` replaces. Returns (filtered, eigenvalues (passes, L, n_series))."""
+    from gaitlib.signal import ssa_pass
+
+    flat = np.asarray(x, dtype=float).reshape(len(x), -1)
+    out = flat.copy()
+    eig = np.zeros((passes, window, flat.shape[1]))
+    for j in range(flat.shape[1]):
+        series = flat[:, j]
+        for p in range(passes):
+            series, ev = ssa_pass(series, window=window, n_components=n_components)
+            eig[p, :, j] = ev
+        out[:, j] = series
+    return out.reshape(np.shape(x)), eig

@@ -86,3 +86,22 @@ def test_lowpass_and_second_difference():
     np.testing.assert_allclose(a, 2.0)
     with pytest.raises(ValueError, match="Nyquist"):
         signal.lowpass(y, 60.0, 100.0)
+
+
+def test_ssa_by_lag_covariance_equals_ssa_by_svd():
+    """The batched eigen-decomposition of X Xᵀ gives the SVD version's reconstruction and
+    spectrum (seeded random walk + sinusoids + noise, several series, thesis settings and others)."""
+    from reference import ssa_filter_by_svd
+
+    rng = np.random.default_rng(11)
+    t = np.linspace(0.0, 12.0, 1206)
+    x = (np.cumsum(rng.normal(scale=0.01, size=(1206, 4, 3)), axis=0) + np.sin(2 * np.pi * 0.9 * t)[:, None, None]
+         + 1.0 + rng.normal(scale=0.003, size=(1206, 4, 3)))
+    for opts in ({"window": 10, "n_components": 2, "passes": 3}, {"window": 25, "n_components": 4, "passes": 2}):
+        res = signal.ssa_filter(x, **opts)
+        ref, eig = ssa_filter_by_svd(x, **opts)
+        assert np.abs(res.filtered - ref).max() < 1e-10
+        np.testing.assert_allclose(res.eigenvalues[:, :opts["n_components"]], eig[:, :opts["n_components"]], rtol=1e-10)
+        np.testing.assert_allclose(res.eigenvalues, eig, rtol=0, atol=1e-10 * eig.max())
+        np.testing.assert_allclose(res.kept_fraction, eig[:, :opts["n_components"]].sum(axis=1) / eig.sum(axis=1),
+                                   rtol=1e-12)
