@@ -640,29 +640,38 @@ def _joint_placements_batch(tree: _Tree, q: np.ndarray) -> tuple[np.ndarray, np.
 
 
 def _rotation_to_quaternion(R: np.ndarray) -> np.ndarray:
-    """Unit quaternions (x, y, z, w), w ≥ 0, of rotations (m, 3, 3) (Shepperd's method:
-    the largest of the four diagonal combinations is the pivot)."""
+    """Unit quaternions (x, y, z, w) of rotations (m, 3, 3), for all at once by the same
+    arithmetic as Eigen's (and so ``pinocchio.Quaternion(R)``'s) conversion: from the trace
+    when it is positive, else pivoting on the largest diagonal entry."""
+    R = np.asarray(R, dtype=float)
     m = len(R)
-    tr = R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2]
-    cand = np.column_stack([1 + 2 * R[:, 0, 0] - tr, 1 + 2 * R[:, 1, 1] - tr, 1 + 2 * R[:, 2, 2] - tr, 1 + tr])
-    k = np.argmax(cand, axis=1)
     out = np.empty((m, 4))
-    s = 0.5 / np.sqrt(cand[np.arange(m), k])  # 1 / (4 · |component k|)
-    d = {  # off-diagonal combinations: 4·q_a·q_b
-        (0, 1): R[:, 1, 0] + R[:, 0, 1], (0, 2): R[:, 0, 2] + R[:, 2, 0], (1, 2): R[:, 2, 1] + R[:, 1, 2],
-        (0, 3): R[:, 2, 1] - R[:, 1, 2], (1, 3): R[:, 0, 2] - R[:, 2, 0], (2, 3): R[:, 1, 0] - R[:, 0, 1],
-    }
-    for piv in range(4):
-        rows = k == piv
+    tr = R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2]
+    pos = tr > 0.0
+    if pos.any():
+        Rp = R[pos]
+        t = np.sqrt(tr[pos] + 1.0)
+        out[pos, 3] = 0.5 * t
+        t = 0.5 / t
+        out[pos, 0] = (Rp[:, 2, 1] - Rp[:, 1, 2]) * t
+        out[pos, 1] = (Rp[:, 0, 2] - Rp[:, 2, 0]) * t
+        out[pos, 2] = (Rp[:, 1, 0] - Rp[:, 0, 1]) * t
+    piv = np.zeros(m, dtype=int)
+    piv[R[:, 1, 1] > R[:, 0, 0]] = 1
+    piv[R[:, 2, 2] > R[np.arange(m), piv, piv]] = 2
+    for i in range(3):
+        rows = ~pos & (piv == i)
         if not rows.any():
             continue
-        big = 0.5 * np.sqrt(cand[rows, piv])
-        out[rows, piv] = big
-        for other in range(4):
-            if other != piv:
-                out[rows, other] = d[tuple(sorted((piv, other)))][rows] * s[rows]
-    out *= np.where(out[:, 3:] < 0, -1.0, 1.0)
-    return out / np.linalg.norm(out, axis=1, keepdims=True)
+        j, k = (i + 1) % 3, (i + 2) % 3
+        Rr = R[rows]
+        t = np.sqrt(Rr[:, i, i] - Rr[:, j, j] - Rr[:, k, k] + 1.0)
+        out[rows, i] = 0.5 * t
+        t = 0.5 / t
+        out[rows, 3] = (Rr[:, k, j] - Rr[:, j, k]) * t
+        out[rows, j] = (Rr[:, j, i] + Rr[:, i, j]) * t
+        out[rows, k] = (Rr[:, k, i] + Rr[:, i, k]) * t
+    return out
 
 
 def _initial_poses(model: pin.Model, tree: _Tree, targets: Targets, spec: tuple[Target, ...],
@@ -849,7 +858,7 @@ def state_from_independent(
         Rc = R[:, c]
         if jm.nq == 7:
             q[:, iq:iq + 3] = z[:, :3]
-            q[:, iq + 3:iq + 7] = [pin.Quaternion(Rk).coeffs() for Rk in Rc]
+            q[:, iq + 3:iq + 7] = _rotation_to_quaternion(Rc)
             vl = np.einsum("nji,nj->ni", Rc, zd[:, :3])
             wl = np.einsum("nji,nj->ni", Rc, om[:, c])
             v[:, iv:iv + 3] = vl
@@ -859,7 +868,7 @@ def state_from_independent(
         elif jm.nq == 4:
             Rp = R[:, p] if p >= 0 else np.broadcast_to(np.eye(3), Rc.shape)
             Rrel = np.einsum("nji,njk->nik", Rp, Rc)
-            q[:, iq:iq + 4] = [pin.Quaternion(Rk).coeffs() for Rk in Rrel]
+            q[:, iq:iq + 4] = _rotation_to_quaternion(Rrel)
             wp = om[:, p] if p >= 0 else 0.0
             wpd = omd[:, p] if p >= 0 else 0.0
             v[:, iv:iv + 3] = np.einsum("nji,nj->ni", Rc, om[:, c] - wp)

@@ -152,16 +152,16 @@ def foot_com_positions(model: pin.Model, q: np.ndarray, side: str) -> np.ndarray
 
 
 def joint_torques(model: pin.Model, motion: Motion, foot_wrenches: dict[str, Wrench], *,
-                  closed_form: bool = False) -> np.ndarray:
+                  closed_form: bool = True, motion_torques: np.ndarray | None = None) -> np.ndarray:
     """RNEA with the foot wrenches as external forces on the feet (Appendix B).
 
-    Default: one kinematics pass per frame (``forwardKinematics`` and the two ankle frames'
-    placements), the foot wrenches moved to the ankle joint centres and rotated into the
-    foot joint frames, then ``rnea`` with them as ``fext``. The arithmetic is that of the
-    three-pass version it replaces (``tests/reference.py``), so the output is identical to
-    the last bit (the chapters print rounding-level residuals).
+    ``closed_form=False``: one kinematics pass per frame (``forwardKinematics`` and the two
+    ankle frames' placements), the foot wrenches moved to the ankle joint centres and rotated
+    into the foot joint frames, then ``rnea`` with them as ``fext``. The arithmetic is that of
+    the three-pass version it replaces (``tests/reference.py``), so the output is identical to
+    the last bit.
 
-    ``closed_form=True``: RNEA is linear in the external forces, so the torques are those
+    ``closed_form=True`` (default): RNEA is linear in the external forces, so the torques are those
     of the motion alone (one ``pinocchio.rnea`` per frame, no external force) minus the foot
     wrenches carried to every joint between the root and each foot:
 
@@ -173,9 +173,12 @@ def joint_torques(model: pin.Model, motion: Motion, foot_wrenches: dict[str, Wre
     written in closed form: the foot wrench is carried down the chain from the lab to the
     foot, one joint placement and joint rotation at a time, for the whole motion at once
     (free-flyer, spherical and one-axis revolute joints); the only per-frame kinematics
-    pass is the one inside ``rnea``. About 3× faster than the default, equal to it to
-    rounding (≈1e-13 N·m), not to the bit. Models with other joint types on a foot path,
-    and motions of fewer than 8 frames (a stream's single frame), take the default path.
+    pass is the one inside ``rnea``, and none at all when ``motion_torques`` gives
+    ``RNEA(q, v, a)`` already (:attr:`IDAResult.tau_tilde` of :func:`inverse_dynamics`, as
+    :func:`gaitlib.pipeline.run_ida` passes it). About 3× faster than the per-frame ``fext``
+    path without ``motion_torques``, equal to it to rounding (≈1e-13 N·m), not to the bit.
+    Models with other joint types on a foot path, and motions of fewer than 8 frames (a
+    stream's single frame), take the per-frame path.
 
     Parameters
     ----------
@@ -189,7 +192,10 @@ def joint_torques(model: pin.Model, motion: Motion, foot_wrenches: dict[str, Wre
         moment point) on the foot, lab frame; a zero wrench is a foot in the air. Frames
         where a foot wrench is NaN (not shared) give NaN torques.
     closed_form : bool
-        Use the array formulation above.
+        Use the array formulation above (default); ``False``: the per-frame ``fext`` path.
+    motion_torques : ndarray (n, nv), optional
+        ``RNEA(q, v, a)`` of the same motion without external forces (``inverse_dynamics(model,
+        motion).tau_tilde``), reused by the closed form instead of recomputed.
 
     Returns
     -------
@@ -220,10 +226,15 @@ def joint_torques(model: pin.Model, motion: Motion, foot_wrenches: dict[str, Wre
     if (not closed_form or rows.size < _CLOSED_FORM_MIN_FRAMES
             or not all(model.joints[j].shortname() in _CLOSED_FORM for j in path)):
         return _joint_torques_one_pass(model, motion, foot_wrenches, foot)
-    data = model.createData()
     q, v, a = motion.q, motion.v, motion.a
-    for k in rows:
-        tau[k] = pin.rnea(model, data, q[k], v[k], a[k])
+    if motion_torques is not None:
+        if np.shape(motion_torques) != (n, model.nv):
+            raise ValueError(f"motion_torques must be ({n}, {model.nv}) like the motion, got {np.shape(motion_torques)}")
+        tau[rows] = np.asarray(motion_torques, dtype=float)[rows]
+    else:
+        data = model.createData()
+        for k in rows:
+            tau[k] = pin.rnea(model, data, q[k], v[k], a[k])
     rot = _joint_rotations(model, q[rows], path)
     carried = np.zeros((rows.size, model.nv))  # Σ Sᵀ f of the feet, subtracted at the end
     for side, w in foot_wrenches.items():

@@ -352,7 +352,7 @@ def run_ida(
                          for c in gevents.contact_table(trial) if c["shared"])
     sharing = {m: share_trial(ida, motion, subject.model, plates or {}, phases, method=m, excluded=excluded)
                for m in methods}
-    torques = {m: joint_torques(subject.model, motion, s.feet) for m, s in sharing.items()}
+    torques = {m: joint_torques(subject.model, motion, s.feet, motion_torques=ida.tau_tilde) for m, s in sharing.items()}
     held = cons.undetermined_frames
     if held.any():
         for tau in torques.values():
@@ -368,7 +368,8 @@ def add_sharing(res: TrialIDA, method: str) -> TrialIDA:
     computed on the same motion, plates, phases and exclusions as :func:`run_ida`."""
     sh = share_trial(res.ida, res.motion, res.model, res.plates or {}, res.phases, method=method, excluded=res.excluded)
     return replace(res, sharing={**res.sharing, method: sh},
-                   torques={**res.torques, method: joint_torques(res.model, res.motion, sh.feet)})
+                   torques={**res.torques, method: joint_torques(res.model, res.motion, sh.feet,
+                                                                 motion_torques=res.ida.tau_tilde)})
 
 
 def _stats(rows: list[np.ndarray]) -> dict[str, dict[str, float]]:
@@ -629,7 +630,8 @@ def pig_comparison(res: TrialIDA, *, method: str = "cfp") -> dict:
     t, q = res.motion.t_s, res.motion.q
     clean = {side: [st for st in gevents.strides(res.trial.events, side)
                     if not any(a < st.end_s and b > st.start_s for a, b in res.excluded)] for side in SIDES}
-    taus = {"cfp": res.torques[method], "raw_plates": joint_torques(res.model, res.motion, res.plates)}
+    taus = {"cfp": res.torques[method],
+            "raw_plates": joint_torques(res.model, res.motion, res.plates, motion_torques=res.ida.tau_tilde)}
     own = {k: pig.our_sagittal(res.model, v) for k, v in taus.items()}
     in_pig = {k: pig.sagittal_in_pig_frames(res.model, q, v, res.trial) for k, v in taus.items()}
     ref = pig.pig_sagittal(res.trial)
@@ -702,7 +704,7 @@ def resample_ida(res: TrialIDA, t_s: np.ndarray, *, methods: tuple[str, ...] | N
         plates = foot_plate_wrenches(res.trial, res.plate_assignment, t_s, marker_rate=False)
     sharing = {m: share_trial(ida, motion, res.model, plates or {}, res.phases, method=m, excluded=res.excluded)
                for m in methods}
-    torques = {m: joint_torques(res.model, motion, sh.feet) for m, sh in sharing.items()}
+    torques = {m: joint_torques(res.model, motion, sh.feet, motion_torques=ida.tau_tilde) for m, sh in sharing.items()}
     return ResampledIDA(motion=motion, ida=ida, plates=plates, sharing=sharing, torques=torques)
 
 
@@ -711,17 +713,20 @@ def ida_speed_ratio(res: TrialIDA, *, repeats: int = 3, method: str | None = Non
     frames, same process (best of ``repeats`` each).
 
     Timings: the bare loop; :func:`gaitlib.dynamics.inverse_dynamics` alone (G̃ and T̃m);
-    the whole step — ``inverse_dynamics`` followed by
-    :func:`gaitlib.dynamics.joint_torques` with the foot wrenches of ``method`` (default:
-    the first sharing method of ``res``), which is what :func:`run_ida` and ``gaitlib ida``
-    do after the sharing; and the same step with ``joint_torques(..., closed_form=True)``.
+    the whole step as :func:`run_ida` and ``gaitlib ida`` do it after the sharing —
+    ``inverse_dynamics`` followed by :func:`gaitlib.dynamics.joint_torques` with the foot
+    wrenches of ``method`` (default: the first sharing method of ``res``) and the IDA's own
+    ``RNEA(q, v, a)`` passed in (``motion_torques``); the same step with ``joint_torques``'s
+    defaults alone (closed form, recomputing that RNEA); and with the per-frame ``fext`` path
+    (``closed_form=False``).
 
     Returns
     -------
     dict
         ``{"bare_rnea_s", "ida_s", "ratio", "ida_torques_s", "ida_torques_ratio",
-        "ida_torques_closed_form_s", "ida_torques_closed_form_ratio"}`` (wall times in s
-        and their ratios to the bare loop; for benchmarks, not tests).
+        "ida_torques_closed_form_s", "ida_torques_closed_form_ratio", "ida_torques_per_frame_s",
+        "ida_torques_per_frame_ratio"}`` (wall times in s and their ratios to the bare loop;
+        for benchmarks, not tests).
     """
     import time
 
@@ -736,17 +741,21 @@ def ida_speed_ratio(res: TrialIDA, *, repeats: int = 3, method: str | None = Non
     def ours() -> None:
         inverse_dynamics(m, mo)
 
-    def step() -> None:
-        inverse_dynamics(m, mo)
-        joint_torques(m, mo, feet)
+    def step() -> None:  # what run_ida does
+        ida = inverse_dynamics(m, mo)
+        joint_torques(m, mo, feet, motion_torques=ida.tau_tilde)
 
     def step_closed_form() -> None:
         inverse_dynamics(m, mo)
-        joint_torques(m, mo, feet, closed_form=True)
+        joint_torques(m, mo, feet)
+
+    def step_per_frame() -> None:
+        inverse_dynamics(m, mo)
+        joint_torques(m, mo, feet, closed_form=False)
 
     best = {}
     for name, fn in (("bare_rnea_s", bare), ("ida_s", ours), ("ida_torques_s", step),
-                     ("ida_torques_closed_form_s", step_closed_form)):
+                     ("ida_torques_closed_form_s", step_closed_form), ("ida_torques_per_frame_s", step_per_frame)):
         times = []
         for _ in range(repeats):
             t0 = time.perf_counter()
@@ -754,8 +763,8 @@ def ida_speed_ratio(res: TrialIDA, *, repeats: int = 3, method: str | None = Non
             times.append(time.perf_counter() - t0)
         best[name] = min(times)
     best["ratio"] = best["ida_s"] / best["bare_rnea_s"]
-    best["ida_torques_ratio"] = best["ida_torques_s"] / best["bare_rnea_s"]
-    best["ida_torques_closed_form_ratio"] = best["ida_torques_closed_form_s"] / best["bare_rnea_s"]
+    for key in ("ida_torques", "ida_torques_closed_form", "ida_torques_per_frame"):
+        best[f"{key}_ratio"] = best[f"{key}_s"] / best["bare_rnea_s"]
     return best
 
 

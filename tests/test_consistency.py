@@ -181,10 +181,11 @@ def test_batched_kinematics_match_pinocchio(model):
     for k in range(12):
         np.testing.assert_allclose(w[k], pin.log3(Rs[k]), atol=1e-13)
         np.testing.assert_allclose(J[k], pin.Jlog3(Rs[k]), atol=1e-12)
+    # every branch of the conversion: positive trace, and each diagonal pivot (θ near π)
+    Rs = np.concatenate([Rs, [pin.exp3(np.pi * 0.999 * e) for e in np.eye(3)]])
     quat = C._rotation_to_quaternion(Rs)
-    for k in range(12):
-        np.testing.assert_allclose(pin.Quaternion(quat[k]).toRotationMatrix(), Rs[k], atol=1e-14)
-    assert (quat[:, 3] >= 0).all()
+    for k in range(len(Rs)):
+        np.testing.assert_allclose(quat[k], pin.Quaternion(Rs[k]).coeffs(), rtol=0, atol=1e-15)  # same sign too
 
 
 def test_independent_coordinates_equal_the_per_frame_pinocchio_version(model):

@@ -125,24 +125,35 @@ def _random_case(model, n, seed, *, nan_rows=()):
 
 
 def _assert_same_torques(model, motion, feet):
-    """Default path: identical to the three-pass reference to the bit; closed form: equal
-    to rounding (1e-11 of the largest torque)."""
+    """Per-frame ``fext`` path: identical to the three-pass reference to the bit; closed form
+    (the default), with and without the motion's own RNEA passed in: equal to rounding
+    (1e-11 of the largest torque)."""
     from reference import joint_torques_three_passes
 
     slow = joint_torques_three_passes(model, motion, feet)
     assert np.isfinite(slow).any()
-    np.testing.assert_array_equal(joint_torques(model, motion, feet), slow)
-    fast = joint_torques(model, motion, feet, closed_form=True)
-    np.testing.assert_array_equal(np.isnan(fast), np.isnan(slow))
+    np.testing.assert_array_equal(joint_torques(model, motion, feet, closed_form=False), slow)
+    fast = joint_torques(model, motion, feet)
+    np.testing.assert_array_equal(fast, joint_torques(model, motion, feet, closed_form=True))
+    rnea = np.array([pin.rnea(model, model.createData(), *x) for x in zip(motion.q, motion.v, motion.a)])
+    reused = joint_torques(model, motion, feet, motion_torques=rnea)
     scale = np.nanmax(np.abs(slow))
-    assert np.nanmax(np.abs(fast - slow)) < 1e-11 * scale, np.nanmax(np.abs(fast - slow))
+    for tau in (fast, reused):
+        np.testing.assert_array_equal(np.isnan(tau), np.isnan(slow))
+        assert np.nanmax(np.abs(tau - slow)) < 1e-11 * scale, np.nanmax(np.abs(tau - slow))
 
 
 def test_torques_equal_rnea_with_fext_on_random_motions(model):
     """Free-flyer + spherical trial model: the one-pass and the closed-form torques equal RNEA
     with the wrenches as fext (the slow three-pass reference) on random configurations,
     velocities, accelerations and wrenches about random points; NaN rows stay NaN."""
-    _assert_same_torques(model, *_random_case(model, 40, seed=1, nan_rows=(3, 17)))
+    motion, feet = _random_case(model, 40, seed=1, nan_rows=(3, 17))
+    _assert_same_torques(model, motion, feet)
+    # the motion-only RNEA that run_ida passes is the IDA's own T̃ (inverse_dynamics)
+    np.testing.assert_array_equal(joint_torques(model, motion, feet, motion_torques=inverse_dynamics(model, motion).tau_tilde),
+                                  joint_torques(model, motion, feet))
+    with pytest.raises(ValueError, match="motion_torques"):
+        joint_torques(model, motion, feet, motion_torques=np.zeros((3, model.nv)))
 
 
 def test_short_motions_take_the_fext_path_with_the_same_answer(model):
