@@ -1,11 +1,13 @@
 """IDA speed on the real trial, timing what a user runs.
 
-Issue targets: IDA ≤ 2× a bare ``pinocchio.rnea`` loop over the same frames; IDA + joint
-torques (the whole IDA step, as ``run_ida`` does it, and with the closed-form torques) ≤ 3×
-the bare loop; kinematic consistency ≤ 1 ms per frame;
-the whole chain (C3D → joint moments) ≤ 1 s for the 1206-frame trial.
+Issue #15 targets: the whole chain, C3D → joint moments (``run_ida(load_trial(path))``, what
+``gaitlib ida TRIAL.c3d`` does), ≤ 1 s for the 1206-frame trial on 2 cores and ≥ 5× faster
+than OpenSim IK + ID (``results/peers.json``, not rerun here); IDA + joint torques (the whole
+IDA step as ``run_ida`` does it, with the default settings) ≤ 3× a bare ``pinocchio.rnea``
+loop over the same frames and ≥ 7× faster than biorbd (its ratio in ``results/peers.json``);
+IDA alone ≤ 2× the bare loop; kinematic consistency ≤ 1 ms per frame.
 
-Run: ``.venv/bin/python benchmarks/ida_speed.py [--step-only]``
+Run: ``OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/ida_speed.py [--step-only]``
 
 Prints the numbers and records them in ``results/benchmarks_ida.json`` (read by the IDA
 chapter, so that the book itself stays deterministic), keeping the keys it does not measure.
@@ -16,8 +18,9 @@ recorded, so the chapter's stored outputs stay valid, and only the whole-step (`
 Refreshing the chapter's two numbers means running without the flag and then
 ``make notebooks``.
 
-Wall times on a shared machine are inflated by the others' load; the ratios are measured in
-one run.
+Wall times on a shared machine are inflated by the others' load (the script records
+``os.getloadavg()``); the ratios are measured in one run, every timing is the least of
+``--repeats`` runs.
 """
 
 from __future__ import annotations
@@ -73,19 +76,44 @@ def best_of(fn, repeats: int) -> float:
     return min(times)
 
 
+def _peers() -> dict:
+    try:
+        return read_results("peers")
+    except (OSError, ValueError, KeyError):
+        return {}
+
+
+def cli_ida(path, out_dir) -> None:
+    """``gaitlib ida TRIAL.c3d --out DIR --force`` in this process, console output dropped."""
+    import io
+
+    from gaitlib.cli import main as cli_main
+
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        if cli_main(["ida", str(path), "--out", str(out_dir), "--force"]) != 0:
+            raise RuntimeError("gaitlib ida failed")
+
+
 def main(argv: list[str] | None = None) -> None:
+    import os
+    import tempfile
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--step-only", action="store_true",
                     help="leave the two numbers the IDA chapter quotes as recorded")
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args(argv)
+    load_before = os.getloadavg()[0]
     path = trial_path()
     load_s = best_of(lambda: load_trial(path), args.repeats)
     trial = load_trial(path)
     res = pipeline.run_ida(trial)
     speed = pipeline.ida_speed_ratio(res, repeats=5, method="cfp")
-    whole = best_of(lambda: pipeline.run_ida(trial), args.repeats)
-    whole_cfp = best_of(lambda: pipeline.run_ida(trial, methods=("cfp",)), args.repeats)
+    whole = best_of(lambda: pipeline.run_ida(load_trial(path)), args.repeats)
+    whole_cfp = best_of(lambda: pipeline.run_ida(load_trial(path), methods=("cfp",)), args.repeats)
+    run_ida_s = best_of(lambda: pipeline.run_ida(trial), args.repeats)
+    with tempfile.TemporaryDirectory() as tmp:
+        cli_s = best_of(lambda: cli_ida(path, tmp), args.repeats)
     runs = []
     for _ in range(args.repeats):  # per stage, the least of the profiled runs (load spikes)
         seconds: dict[str, float] = defaultdict(float)
@@ -96,6 +124,9 @@ def main(argv: list[str] | None = None) -> None:
         runs.append(seconds)
     stages = {k: min(r[k] for r in runs) for k in runs[0]}
     profiled = sum(stages.values())
+    peers = _peers()
+    opensim_s = peers.get("chain_seconds", {}).get("opensim_ik_id")
+    biorbd_ratio = peers.get("ida_ratio_vs_bare_rnea", {}).get("biorbd")
     numbers = read_results("benchmarks_ida") if (RESULTS_DIR / "benchmarks_ida.json").exists() else {}
     numbers |= {
         "step_bare_rnea_s": speed["bare_rnea_s"],
@@ -104,12 +135,21 @@ def main(argv: list[str] | None = None) -> None:
         "ida_torques_ratio_vs_bare_rnea": speed["ida_torques_ratio"],
         "ida_torques_closed_form_s": speed["ida_torques_closed_form_s"],
         "ida_torques_closed_form_ratio_vs_bare_rnea": speed["ida_torques_closed_form_ratio"],
+        "ida_torques_per_frame_s": speed["ida_torques_per_frame_s"],
+        "ida_torques_per_frame_ratio_vs_bare_rnea": speed["ida_torques_per_frame_ratio"],
         "load_trial_s": load_s,
         "whole_chain_s": whole,
         "whole_chain_cfp_only_s": whole_cfp,
+        "run_ida_s": run_ida_s,
+        "cli_ida_s": cli_s,
         "whole_chain_cfp_stages_s": dict(stages),
         "n_frames": len(res.motion.t_s),
+        "load_average_1min": [load_before, os.getloadavg()[0]],
     }
+    if opensim_s:
+        numbers["whole_chain_speedup_vs_opensim_ik_id"] = opensim_s / whole_cfp
+    if biorbd_ratio:
+        numbers["ida_torques_speedup_vs_biorbd"] = biorbd_ratio / speed["ida_torques_ratio"]
     if not args.step_only:
         per_frame = []
         for _ in range(args.repeats):
@@ -120,15 +160,23 @@ def main(argv: list[str] | None = None) -> None:
         numbers["bare_rnea_s"] = speed["bare_rnea_s"]
         numbers["ida_time_ratio_vs_bare_rnea"] = speed["ratio"]
         numbers["consistency_ms_per_frame"] = 1000 * min(per_frame)
+    print(f"load average (1 min) before/after: {load_before:.2f} / {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     print(f"IDA over {numbers['n_frames']} frames: {1000 * speed['ida_s']:.2f} ms vs bare rnea loop "
           f"{1000 * speed['bare_rnea_s']:.2f} ms → ratio {speed['ratio']:.2f} (target ≤ 2)")
-    print(f"IDA + joint torques (CFP feet): {1000 * speed['ida_torques_s']:.2f} ms → ratio "
-          f"{speed['ida_torques_ratio']:.2f} × bare rnea (target ≤ 3); with joint_torques(closed_form=True): "
-          f"{1000 * speed['ida_torques_closed_form_s']:.2f} ms → {speed['ida_torques_closed_form_ratio']:.2f} ×")
+    print(f"IDA + joint torques as run_ida does it (defaults, CFP feet): {1000 * speed['ida_torques_s']:.2f} ms → "
+          f"{speed['ida_torques_ratio']:.2f} × bare rnea (target ≤ 3)"
+          + (f"; {biorbd_ratio / speed['ida_torques_ratio']:.1f}× faster than biorbd's {biorbd_ratio:.1f}× "
+             "(target ≥ 7)" if biorbd_ratio else ""))
+    print(f"  joint_torques defaults alone (closed form, own RNEA): {speed['ida_torques_closed_form_ratio']:.2f} ×; "
+          f"per-frame fext path (closed_form=False): {speed['ida_torques_per_frame_ratio']:.2f} ×")
     if not args.step_only:
         print(f"kinematic consistency: {numbers['consistency_ms_per_frame']:.3f} ms per frame (target ≤ 1 ms)")
-    print(f"load_trial: {load_s:.3f} s; whole chain run_ida (3 sharing methods): {whole:.3f} s; "
-          f"CFP only: {whole_cfp:.3f} s (target ≤ 1 s)")
+    print(f"whole chain C3D → joint moments, run_ida(load_trial(path)) (3 sharing methods): {whole:.3f} s "
+          f"(target ≤ 1 s); CFP only: {whole_cfp:.3f} s"
+          + (f" → {opensim_s / whole_cfp:.1f}× faster than OpenSim IK + ID's {opensim_s:.2f} s (target ≥ 5)"
+             if opensim_s else ""))
+    print(f"  load_trial {load_s:.3f} s; run_ida alone {run_ida_s:.3f} s; `gaitlib ida` in process "
+          f"(with its tables and files) {cli_s:.3f} s")
     print(f"stages of run_ida(methods=('cfp',)), least of {args.repeats} profiled runs each (sum {profiled:.3f} s):")
     for name, s in sorted(stages.items(), key=lambda kv: -kv[1]):
         print(f"  {name:38s} {s:7.3f} s  {100 * s / profiled:5.1f} %")

@@ -674,6 +674,33 @@ def _rotation_to_quaternion(R: np.ndarray) -> np.ndarray:
     return out
 
 
+def _world_jacobians(tree: _Tree, R: np.ndarray, p: np.ndarray, nv: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """World-frame Jacobians of every joint's body, all frames at once: ``A[c]`` (n, 3, nv)
+    maps q̇ to the body's angular velocity, ``L[c]`` to the velocity of the body point at
+    the world origin, so that a point p of the body moves at ``(L[c] − [p]ₓ A[c]) q̇``
+    (Pinocchio's ``WORLD`` joint Jacobian, split in its two halves). Free-flyer: linear
+    columns ``R₀`` (velocity in the root frame), angular ``A = R₀``, ``L = [p₀]ₓ R₀``;
+    spherical joint c: ``A = R_c``, ``L = [p_c]ₓ R_c``."""
+    n = len(R)
+    A: list[np.ndarray] = []
+    L: list[np.ndarray] = []
+    for c, parent in enumerate(tree.parents):
+        if parent == 0:
+            Ac, Lc = np.zeros((n, 3, nv)), np.zeros((n, 3, nv))
+        else:
+            Ac, Lc = A[parent - 1].copy(), L[parent - 1].copy()
+        iv = tree.idx_v[c]
+        moment_arm = _skew_batch(p[:, c]) @ R[:, c]
+        if c == 0:
+            Lc[:, :, iv:iv + 3] = R[:, 0]
+            iv += 3
+        Ac[:, :, iv:iv + 3] = R[:, c]
+        Lc[:, :, iv:iv + 3] = moment_arm
+        A.append(Ac)
+        L.append(Lc)
+    return A, L
+
+
 def _initial_poses(model: pin.Model, tree: _Tree, targets: Targets, spec: tuple[Target, ...],
                    fids: list[int]) -> np.ndarray:
     """Start of the batched solve, (n, nq): each joint's world rotation from an axes target
@@ -736,31 +763,23 @@ def _solve_all_frames(model: pin.Model, tree: _Tree, targets: Targets, spec: tup
         m = active.size
         qa = q[active]
         R, p = _joint_placements_batch(tree, qa)
-        r = np.zeros((m, 3 * len(spec)))
-        J = np.zeros((m, 3 * len(spec), nv))
+        A, L = _world_jacobians(tree, R, p, nv)
+        r = np.empty((m, 3 * len(spec)))
+        J = np.empty((m, 3 * len(spec), nv))
         too_far = np.zeros(m, dtype=bool)
         for i, t in enumerate(spec):
             c = fjoint[i]
-            Rf = R[:, c] @ fR[i]
             rows = slice(3 * i, 3 * i + 3)
             if t.kind == "point":
                 pf = p[:, c] + R[:, c] @ ft[i]
                 r[:, rows] = pf - tgt_pts[i][active]
-                for a in tree.support[c]:
-                    b = a - 1
-                    iv = tree.idx_v[b] + (3 if b == 0 else 0)
-                    J[:, rows, iv:iv + 3] = -_skew_batch(pf - p[:, b]) @ R[:, b]
-                    if b == 0:
-                        J[:, rows, 0:3] = R[:, 0]
+                J[:, rows] = L[c] - _skew_batch(pf) @ A[c]  # velocity of the point pf
             else:
+                Rf = R[:, c] @ fR[i]
                 w, theta = _log3_batch(tgt_axT[i][active] @ Rf)
                 too_far |= theta > _BATCH_MAX_ANGLE_RAD
                 r[:, rows] = axis_length_m * w
-                Jl = axis_length_m * _jlog3_batch(w, theta) @ np.swapaxes(Rf, -1, -2)
-                for a in tree.support[c]:
-                    b = a - 1
-                    iv = tree.idx_v[b] + (3 if b == 0 else 0)
-                    J[:, rows, iv:iv + 3] = Jl @ R[:, b]
+                J[:, rows] = (axis_length_m * _jlog3_batch(w, theta) @ np.swapaxes(Rf, -1, -2)) @ A[c]
         JT = np.swapaxes(J, -1, -2)
         if it <= _BATCH_NEW_HESSIAN_ITERATIONS:  # afterwards the chord step: same fixed point Jᵀ W r = 0
             Jw = sqrt_w[:, None] * J
