@@ -126,11 +126,27 @@ def frame_positions(model: pin.Model, q: np.ndarray, frame: str) -> np.ndarray:
     fid = model.getFrameId(frame)
     if fid >= model.nframes:
         raise KeyError(f"model {model.name!r} has no frame {frame!r}")
+    placements = _joint_placements(model, q)
+    if placements is not None:  # all frames at once
+        f = model.frames[fid]
+        R, p = placements
+        if f.parentJoint == 0:
+            return np.tile(f.placement.translation, (len(R), 1))
+        return p[:, f.parentJoint - 1] + R[:, f.parentJoint - 1] @ f.placement.translation
     out = np.zeros((len(q), 3))
     for k, qk in enumerate(q):
         pin.framesForwardKinematics(model, data, qk)
         out[k] = data.oMf[fid].translation
     return out
+
+
+def _joint_placements(model: pin.Model, q: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """World rotations (n, nj, 3, 3) and origins (n, nj, 3) of the joints over q (n, nq) by
+    array forward kinematics, for a free-flyer + spherical-joint model; None for other models."""
+    from gaitlib.consistency import _joint_placements_batch, _tree
+
+    tree = _tree(model)
+    return None if tree is None else _joint_placements_batch(tree, np.atleast_2d(np.asarray(q, dtype=float)))
 
 
 def foot_com_positions(model: pin.Model, q: np.ndarray, side: str) -> np.ndarray:
@@ -143,6 +159,11 @@ def foot_com_positions(model: pin.Model, q: np.ndarray, side: str) -> np.ndarray
         raise KeyError(f"model {model.name!r} has no joint {FOOT_JOINT[side]!r}")
     bodies = list(model.subtrees[jid])
     masses = np.array([model.inertias[j].mass for j in bodies])
+    placements = _joint_placements(model, q)
+    if placements is not None:  # all frames at once
+        R, p = placements
+        coms = np.stack([p[:, j - 1] + R[:, j - 1] @ model.inertias[j].lever for j in bodies], axis=1)
+        return np.einsum("j,njk->nk", masses, coms) / masses.sum()
     out = np.zeros((len(q), 3))
     for k, qk in enumerate(q):
         pin.forwardKinematics(model, data, qk)

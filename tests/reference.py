@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from gaitlib.dynamics import ANKLE_FRAME, FOOT_JOINT, Motion, frame_positions
+from gaitlib.dynamics import ANKLE_FRAME, FOOT_JOINT, Motion
 from gaitlib.natural import PlanarSegment, PlanarTreeSpec
 from gaitlib.sharing import Wrench
 
@@ -194,7 +194,7 @@ def joint_torques_three_passes(model: pin.Model, motion: Motion, foot_wrenches: 
         fext.append(pin.Force.Zero())
     at_joint = {}
     for side, w in foot_wrenches.items():
-        ankle = frame_positions(model, motion.q, ANKLE_FRAME[side])
+        ankle = frame_positions_per_frame(model, motion.q, ANKLE_FRAME[side])
         at_joint[side] = w.at(ankle)
     valid = np.ones(n, dtype=bool)
     for w in at_joint.values():
@@ -422,3 +422,15 @@ def ssa_filter_by_svd(x: np.ndarray, *, window: int, n_components: int, passes: 
             eig[p, :, j] = ev
         out[:, j] = series
     return out.reshape(np.shape(x)), eig
+
+
+def frame_positions_per_frame(model: pin.Model, q: np.ndarray, frame: str) -> np.ndarray:
+    """World position (n, 3) of a frame by Pinocchio's ``framesForwardKinematics``, frame by
+    frame (what :func:`gaitlib.dynamics.frame_positions` did before its array version)."""
+    data = model.createData()
+    fid = model.getFrameId(frame)
+    out = np.zeros((len(q), 3))
+    for k, qk in enumerate(q):
+        pin.framesForwardKinematics(model, data, qk)
+        out[k] = data.oMf[fid].translation
+    return out

@@ -217,3 +217,22 @@ def test_torques_refuse_wrenches_of_the_wrong_length(model):
         joint_torques(model, motion, {"left": w})
     with pytest.raises(KeyError, match="unknown side 'middle'"):
         joint_torques(model, motion, {"middle": w})
+
+
+def test_frame_and_foot_com_positions_equal_pinocchio_per_frame(model):
+    """The array forward kinematics of frame_positions / foot_com_positions against
+    Pinocchio's framesForwardKinematics and oMi·lever, frame by frame, on random configurations."""
+    from gaitlib.dynamics import ANKLE_FRAME, FOOT_JOINT, foot_com_positions, frame_positions
+
+    q = _random_q(model, 15, np.random.default_rng(21))
+    data = model.createData()
+    for side in ("left", "right"):
+        fid = model.getFrameId(ANKLE_FRAME[side])
+        bodies = list(model.subtrees[model.getJointId(FOOT_JOINT[side])])
+        masses = np.array([model.inertias[j].mass for j in bodies])
+        ankle, com = frame_positions(model, q, ANKLE_FRAME[side]), foot_com_positions(model, q, side)
+        for k, qk in enumerate(q):
+            pin.framesForwardKinematics(model, data, qk)
+            np.testing.assert_allclose(ankle[k], data.oMf[fid].translation, rtol=0, atol=1e-14)
+            ref = masses @ np.array([data.oMi[j].act(model.inertias[j].lever) for j in bodies]) / masses.sum()
+            np.testing.assert_allclose(com[k], ref, rtol=0, atol=1e-14)
