@@ -46,6 +46,7 @@ __all__ = [
     "RuleError",
     "evaluate_rules",
     "joint_centres",
+    "nearest_rotation",
     "segment_lengths",
 ]
 
@@ -354,14 +355,44 @@ class JointCentres:
         if np.any(det <= 1e-9):
             raise RuleError(seg.axis_symbols[0], f"axes of segment {segment!r} are not a right-handed "
                                                  f"triad (min det {det.min():.3g})")
-        u, _, vt = np.linalg.svd(m[ok])
         out = np.full_like(m, np.nan)
-        out[ok] = u @ vt
+        out[ok] = nearest_rotation(m[ok])
         return out
 
     def segment_lengths(self) -> dict[str, np.ndarray]:
         """Inter-joint distances per segment over time; see :func:`segment_lengths`."""
         return segment_lengths(self)
+
+
+#: Below this departure from orthonormality, max |MᵀM − I|, :func:`nearest_rotation` takes
+#: Newton steps instead of an SVD.
+_NEARLY_ORTHONORMAL = 1e-6
+
+
+def nearest_rotation(m: np.ndarray) -> np.ndarray:
+    """The rotation nearest to each matrix in the Frobenius norm (orthogonal polar factor),
+    shape (n, 3, 3) → (n, 3, 3).
+
+    From the SVD ``M = U S Vᵀ``: ``R = U Vᵀ``. When every matrix is already orthonormal to
+    within :data:`_NEARLY_ORTHONORMAL` (the shipped rules' triads, to rounding), the same
+    factor by Newton's polar iteration ``R ← ½ (R + R⁻ᵀ)``, which converges quadratically
+    (three steps reach rounding from 1e-6), with ``R⁻ᵀ`` from the cross products of the
+    columns (cofactors / determinant) — for all frames at once, without a batched SVD.
+    """
+    m = np.asarray(m, dtype=float)
+    if not len(m):
+        return m.copy()
+    gram = np.swapaxes(m, -1, -2) @ m
+    if np.abs(gram - np.eye(3)).max() >= _NEARLY_ORTHONORMAL:
+        u, _, vt = np.linalg.svd(m)
+        return u @ vt
+    r = m
+    for _ in range(3):
+        a, b, c = r[..., 0], r[..., 1], r[..., 2]
+        cof = np.stack([np.cross(b, c), np.cross(c, a), np.cross(a, b)], axis=-1)  # det · R⁻ᵀ
+        det = np.einsum("ni,ni->n", a, cof[..., 0])
+        r = 0.5 * (r + cof / det[:, None, None])
+    return r
 
 
 def joint_centres(

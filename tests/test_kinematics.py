@@ -407,3 +407,20 @@ def test_left_handed_rules_rejected_by_axes() -> None:
     values["v_P"] = -values["v_P"]
     with pytest.raises(RuleError, match="right-handed"):
         JointCentres(ms, values).axes("P")
+
+
+def test_nearest_rotation_equals_the_svd_polar_factor():
+    """Newton's polar iteration (nearly orthonormal triads) and the SVD branch (others) both
+    give U Vᵀ of the SVD, on seeded random rotations perturbed by 1e-9 and by 1e-2."""
+    import pinocchio as pin
+
+    from gaitlib.kinematics import nearest_rotation
+
+    rng = np.random.default_rng(31)
+    R = np.array([pin.exp3(w) for w in rng.normal(size=(200, 3))])
+    for size in (1e-9, 1e-2):
+        m = R + rng.normal(scale=size, size=R.shape)
+        u, _, vt = np.linalg.svd(m)
+        out = nearest_rotation(m)
+        np.testing.assert_allclose(out, u @ vt, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(np.linalg.det(out), 1.0, atol=1e-14)
