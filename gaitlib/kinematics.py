@@ -388,9 +388,13 @@ def nearest_rotation(m: np.ndarray) -> np.ndarray:
         return u @ vt
     r = m
     for _ in range(3):
-        a, b, c = r[..., 0], r[..., 1], r[..., 2]
-        cof = np.stack([np.cross(b, c), np.cross(c, a), np.cross(a, b)], axis=-1)  # det · R⁻ᵀ
-        det = np.einsum("ni,ni->n", a, cof[..., 0])
+        cof = np.empty_like(r)  # det · R⁻ᵀ: columns b × c, c × a, a × b of R = [a b c]
+        for col, (i, j) in enumerate(((1, 2), (2, 0), (0, 1))):
+            x, y = r[:, :, i], r[:, :, j]
+            cof[:, 0, col] = x[:, 1] * y[:, 2] - x[:, 2] * y[:, 1]
+            cof[:, 1, col] = x[:, 2] * y[:, 0] - x[:, 0] * y[:, 2]
+            cof[:, 2, col] = x[:, 0] * y[:, 1] - x[:, 1] * y[:, 0]
+        det = np.sum(r[:, :, 0] * cof[:, :, 0], axis=1)
         r = 0.5 * (r + cof / det[:, None, None])
     return r
 
