@@ -19,8 +19,8 @@ Refreshing the chapter's two numbers means running without the flag and then
 ``make notebooks``.
 
 Wall times on a shared machine are inflated by the others' load (the script records
-``os.getloadavg()``); the ratios are measured in one run, every timing is the least of
-``--repeats`` runs.
+``os.getloadavg()``) and also the CPU time of the process (``cpu_*`` keys, ``time.process_time``),
+less sensitive to it; the ratios are measured in one run, every timing is the least of ``--repeats`` runs.
 """
 
 from __future__ import annotations
@@ -67,12 +67,12 @@ def stage_timer(seconds: dict[str, float]) -> Iterator[None]:
             setattr(pipeline, name, fn)
 
 
-def best_of(fn, repeats: int) -> float:
+def best_of(fn, repeats: int, clock=time.perf_counter) -> float:
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
     return min(times)
 
 
@@ -109,6 +109,10 @@ def main(argv: list[str] | None = None) -> None:
     trial = load_trial(path)
     res = pipeline.run_ida(trial)
     speed = pipeline.ida_speed_ratio(res, repeats=5, method="cfp")
+    speed_cpu = pipeline.ida_speed_ratio(res, repeats=5, method="cfp", clock=time.process_time)
+    whole_cpu = best_of(lambda: pipeline.run_ida(load_trial(path)), args.repeats, clock=time.process_time)
+    whole_cfp_cpu = best_of(lambda: pipeline.run_ida(load_trial(path), methods=("cfp",)), args.repeats,
+                            clock=time.process_time)
     whole = best_of(lambda: pipeline.run_ida(load_trial(path)), args.repeats)
     whole_cfp = best_of(lambda: pipeline.run_ida(load_trial(path), methods=("cfp",)), args.repeats)
     run_ida_s = best_of(lambda: pipeline.run_ida(trial), args.repeats)
@@ -145,6 +149,11 @@ def main(argv: list[str] | None = None) -> None:
         "whole_chain_cfp_stages_s": dict(stages),
         "n_frames": len(res.motion.t_s),
         "load_average_1min": [load_before, os.getloadavg()[0]],
+        # CPU time of this process (time.process_time), less inflated than wall time by the others' load
+        "cpu_whole_chain_s": whole_cpu,
+        "cpu_whole_chain_cfp_only_s": whole_cfp_cpu,
+        "cpu_ida_torques_ratio_vs_bare_rnea": speed_cpu["ida_torques_ratio"],
+        "cpu_ida_ratio_vs_bare_rnea": speed_cpu["ratio"],
     }
     if opensim_s:
         numbers["whole_chain_speedup_vs_opensim_ik_id"] = opensim_s / whole_cfp
@@ -177,6 +186,8 @@ def main(argv: list[str] | None = None) -> None:
              if opensim_s else ""))
     print(f"  load_trial {load_s:.3f} s; run_ida alone {run_ida_s:.3f} s; `gaitlib ida` in process "
           f"(with its tables and files) {cli_s:.3f} s")
+    print(f"CPU time of this process: whole chain {whole_cpu:.3f} s, CFP only {whole_cfp_cpu:.3f} s; "
+          f"IDA {speed_cpu['ratio']:.2f} ×, IDA + joint torques {speed_cpu['ida_torques_ratio']:.2f} × bare rnea")
     print(f"stages of run_ida(methods=('cfp',)), least of {args.repeats} profiled runs each (sum {profiled:.3f} s):")
     for name, s in sorted(stages.items(), key=lambda kv: -kv[1]):
         print(f"  {name:38s} {s:7.3f} s  {100 * s / profiled:5.1f} %")

@@ -708,7 +708,8 @@ def resample_ida(res: TrialIDA, t_s: np.ndarray, *, methods: tuple[str, ...] | N
     return ResampledIDA(motion=motion, ida=ida, plates=plates, sharing=sharing, torques=torques)
 
 
-def ida_speed_ratio(res: TrialIDA, *, repeats: int = 3, method: str | None = None) -> dict[str, float]:
+def ida_speed_ratio(res: TrialIDA, *, repeats: int = 3, method: str | None = None,
+                    clock=None) -> dict[str, float]:
     """Time the IDA step a user runs against a bare ``pinocchio.rnea`` loop over the same
     frames, same process (best of ``repeats`` each).
 
@@ -725,10 +726,13 @@ def ida_speed_ratio(res: TrialIDA, *, repeats: int = 3, method: str | None = Non
     dict
         ``{"bare_rnea_s", "ida_s", "ratio", "ida_torques_s", "ida_torques_ratio",
         "ida_torques_closed_form_s", "ida_torques_closed_form_ratio", "ida_torques_per_frame_s",
-        "ida_torques_per_frame_ratio"}`` (wall times in s and their ratios to the bare loop;
-        for benchmarks, not tests).
+        "ida_torques_per_frame_ratio"}`` (times in s of ``clock``, default the wall clock
+        ``time.perf_counter``, e.g. ``time.process_time`` for CPU time on a loaded machine,
+        and their ratios to the bare loop; for benchmarks, not tests).
     """
     import time
+
+    clock = time.perf_counter if clock is None else clock
 
     m, mo = res.model, res.motion
     feet = res.sharing[method or next(iter(res.sharing))].feet
@@ -758,9 +762,9 @@ def ida_speed_ratio(res: TrialIDA, *, repeats: int = 3, method: str | None = Non
                      ("ida_torques_closed_form_s", step_closed_form), ("ida_torques_per_frame_s", step_per_frame)):
         times = []
         for _ in range(repeats):
-            t0 = time.perf_counter()
+            t0 = clock()
             fn()
-            times.append(time.perf_counter() - t0)
+            times.append(clock() - t0)
         best[name] = min(times)
     best["ratio"] = best["ida_s"] / best["bare_rnea_s"]
     for key in ("ida_torques", "ida_torques_closed_form", "ida_torques_per_frame"):
