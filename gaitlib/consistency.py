@@ -414,7 +414,9 @@ def solve_consistency(
         From :func:`joint_targets` (keys are marker-set ids, matched through ``spec``).
     spec : tuple of Target
     q0 : ndarray (nq,), optional
-        Start of the first frame; default: reference posture at the first root target.
+        Start of the first frame of the frame-by-frame solver; default: reference posture at
+        the first root target. Giving it selects the frame-by-frame solver unless
+        ``batched=True`` (then it only starts frame 0 if that frame falls back).
     batched : bool, optional
         Choose the solver (see above); default automatic.
     """
