@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from gaitlib.dynamics import ANKLE_FRAME, FOOT_JOINT, Motion, frame_positions
+from gaitlib.dynamics import ANKLE_FRAME, FOOT_JOINT, Motion
 from gaitlib.natural import PlanarSegment, PlanarTreeSpec
 from gaitlib.sharing import Wrench
 
@@ -194,7 +194,7 @@ def joint_torques_three_passes(model: pin.Model, motion: Motion, foot_wrenches: 
         fext.append(pin.Force.Zero())
     at_joint = {}
     for side, w in foot_wrenches.items():
-        ankle = frame_positions(model, motion.q, ANKLE_FRAME[side])
+        ankle = frame_positions_per_frame(model, motion.q, ANKLE_FRAME[side])
         at_joint[side] = w.at(ankle)
     valid = np.ones(n, dtype=bool)
     for w in at_joint.values():
@@ -386,3 +386,51 @@ def subtree_newton_euler_torques(model, q: np.ndarray, v: np.ndarray, a: np.ndar
         iv = model.joints[j].idx_v
         tau[iv:iv + 3] = data.oMi[j].rotation.T @ M_tot
     return tau
+
+
+def independent_coordinates_per_frame(model: pin.Model, q: np.ndarray) -> np.ndarray:
+    """Thesis independent coordinates z (Section 4.3.2) with Pinocchio's own forward
+    kinematics, one ``forwardKinematics`` per frame (the implementation the array version of
+    :func:`gaitlib.consistency.independent_coordinates` replaces)."""
+    from gaitlib.model import angles_from_rotation
+
+    data = model.createData()
+    q = np.atleast_2d(q)
+    z = np.zeros((len(q), 3 + 3 * (model.njoints - 1)))
+    for k, qk in enumerate(q):
+        pin.forwardKinematics(model, data, qk)
+        z[k, :3] = data.oMi[1].translation
+        for j in range(1, model.njoints):
+            z[k, 3 * j:3 * j + 3] = angles_from_rotation(data.oMi[j].rotation)
+    z[:, 3:] = np.unwrap(z[:, 3:], axis=0)
+    return z
+
+
+def ssa_filter_by_svd(x: np.ndarray, *, window: int, n_components: int, passes: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sequential SSA filter, one series and pass at a time by the SVD of its trajectory
+    matrix (:func:`gaitlib.signal.ssa_pass`): the implementation the lag-covariance version
+    of :func:`gaitlib.signal.ssa_filter` replaces. Returns (filtered, eigenvalues (passes, L, n_series))."""
+    from gaitlib.signal import ssa_pass
+
+    flat = np.asarray(x, dtype=float).reshape(len(x), -1)
+    out = flat.copy()
+    eig = np.zeros((passes, window, flat.shape[1]))
+    for j in range(flat.shape[1]):
+        series = flat[:, j]
+        for p in range(passes):
+            series, ev = ssa_pass(series, window=window, n_components=n_components)
+            eig[p, :, j] = ev
+        out[:, j] = series
+    return out.reshape(np.shape(x)), eig
+
+
+def frame_positions_per_frame(model: pin.Model, q: np.ndarray, frame: str) -> np.ndarray:
+    """World position (n, 3) of a frame by Pinocchio's ``framesForwardKinematics``, frame by
+    frame (what :func:`gaitlib.dynamics.frame_positions` did before its array version)."""
+    data = model.createData()
+    fid = model.getFrameId(frame)
+    out = np.zeros((len(q), 3))
+    for k, qk in enumerate(q):
+        pin.framesForwardKinematics(model, data, qk)
+        out[k] = data.oMf[fid].translation
+    return out

@@ -125,24 +125,35 @@ def _random_case(model, n, seed, *, nan_rows=()):
 
 
 def _assert_same_torques(model, motion, feet):
-    """Default path: identical to the three-pass reference to the bit; closed form: equal
-    to rounding (1e-11 of the largest torque)."""
+    """Per-frame ``fext`` path: identical to the three-pass reference to the bit; closed form
+    (the default), with and without the motion's own RNEA passed in: equal to rounding
+    (1e-11 of the largest torque)."""
     from reference import joint_torques_three_passes
 
     slow = joint_torques_three_passes(model, motion, feet)
     assert np.isfinite(slow).any()
-    np.testing.assert_array_equal(joint_torques(model, motion, feet), slow)
-    fast = joint_torques(model, motion, feet, closed_form=True)
-    np.testing.assert_array_equal(np.isnan(fast), np.isnan(slow))
+    np.testing.assert_array_equal(joint_torques(model, motion, feet, closed_form=False), slow)
+    fast = joint_torques(model, motion, feet)
+    np.testing.assert_array_equal(fast, joint_torques(model, motion, feet, closed_form=True))
+    rnea = np.array([pin.rnea(model, model.createData(), *x) for x in zip(motion.q, motion.v, motion.a)])
+    reused = joint_torques(model, motion, feet, motion_torques=rnea)
     scale = np.nanmax(np.abs(slow))
-    assert np.nanmax(np.abs(fast - slow)) < 1e-11 * scale, np.nanmax(np.abs(fast - slow))
+    for tau in (fast, reused):
+        np.testing.assert_array_equal(np.isnan(tau), np.isnan(slow))
+        assert np.nanmax(np.abs(tau - slow)) < 1e-11 * scale, np.nanmax(np.abs(tau - slow))
 
 
 def test_torques_equal_rnea_with_fext_on_random_motions(model):
     """Free-flyer + spherical trial model: the one-pass and the closed-form torques equal RNEA
     with the wrenches as fext (the slow three-pass reference) on random configurations,
     velocities, accelerations and wrenches about random points; NaN rows stay NaN."""
-    _assert_same_torques(model, *_random_case(model, 40, seed=1, nan_rows=(3, 17)))
+    motion, feet = _random_case(model, 40, seed=1, nan_rows=(3, 17))
+    _assert_same_torques(model, motion, feet)
+    # the motion-only RNEA that run_ida passes is the IDA's own T̃ (inverse_dynamics)
+    np.testing.assert_array_equal(joint_torques(model, motion, feet, motion_torques=inverse_dynamics(model, motion).tau_tilde),
+                                  joint_torques(model, motion, feet))
+    with pytest.raises(ValueError, match="motion_torques"):
+        joint_torques(model, motion, feet, motion_torques=np.zeros((3, model.nv)))
 
 
 def test_short_motions_take_the_fext_path_with_the_same_answer(model):
@@ -206,3 +217,22 @@ def test_torques_refuse_wrenches_of_the_wrong_length(model):
         joint_torques(model, motion, {"left": w})
     with pytest.raises(KeyError, match="unknown side 'middle'"):
         joint_torques(model, motion, {"middle": w})
+
+
+def test_frame_and_foot_com_positions_equal_pinocchio_per_frame(model):
+    """The array forward kinematics of frame_positions / foot_com_positions against
+    Pinocchio's framesForwardKinematics and oMi·lever, frame by frame, on random configurations."""
+    from gaitlib.dynamics import ANKLE_FRAME, FOOT_JOINT, foot_com_positions, frame_positions
+
+    q = _random_q(model, 15, np.random.default_rng(21))
+    data = model.createData()
+    for side in ("left", "right"):
+        fid = model.getFrameId(ANKLE_FRAME[side])
+        bodies = list(model.subtrees[model.getJointId(FOOT_JOINT[side])])
+        masses = np.array([model.inertias[j].mass for j in bodies])
+        ankle, com = frame_positions(model, q, ANKLE_FRAME[side]), foot_com_positions(model, q, side)
+        for k, qk in enumerate(q):
+            pin.framesForwardKinematics(model, data, qk)
+            np.testing.assert_allclose(ankle[k], data.oMf[fid].translation, rtol=0, atol=1e-14)
+            ref = masses @ np.array([data.oMi[j].act(model.inertias[j].lever) for j in bodies]) / masses.sum()
+            np.testing.assert_allclose(com[k], ref, rtol=0, atol=1e-14)
