@@ -198,9 +198,16 @@ def parse_rule(name: str, expr: str) -> ast.Expression:
 
 
 def rule_symbols(tree: ast.Expression) -> frozenset[str]:
-    """Names a parsed rule refers to (function names excluded)."""
-    funcs = {id(n.func) for n in ast.walk(tree) if isinstance(n, ast.Call)}
-    return frozenset(n.id for n in ast.walk(tree) if isinstance(n, ast.Name) and id(n) not in funcs)
+    """Names a parsed rule refers to (function names excluded).
+
+    Kept on the tree after the first call: the rules of a marker set are walked every time a
+    protocol is resolved against a file's labels, and a parsed rule never changes."""
+    cached = getattr(tree, "_gaitlib_symbols", None)
+    if cached is None:
+        funcs = {id(n.func) for n in ast.walk(tree) if isinstance(n, ast.Call)}
+        cached = frozenset(n.id for n in ast.walk(tree) if isinstance(n, ast.Name) and id(n) not in funcs)
+        tree._gaitlib_symbols = cached
+    return cached
 
 
 @dataclass(frozen=True)
