@@ -87,6 +87,16 @@ def main(workers: int = 2, evals: int = 12000) -> None:
         out["speed"] = C.speed_study(tc, executor=ex, chunks=workers, max_evaluations=evals)
     _report(out, workers)
     out["total_seconds"] = time.perf_counter() - t_all
+    # keys written by other benchmarks into the same file (benchmarks/contact_fda.py: "fda")
+    # are kept; they must be re-run when the IDA-approach optimum they start from changes
+    from gaitlib.results import read_results
+    try:
+        previous = read_results("benchmarks_contact", **_directory())
+    except FileNotFoundError:
+        previous = {}
+    for key in ("fda",):
+        if key in previous:
+            out[key] = previous[key]
     write_results("benchmarks_contact", out, **_directory())
     print(f"total {out['total_seconds']:.0f} s")
 

@@ -94,7 +94,9 @@ def test_synthetic_numbers_come_from_the_benchmark(committed, bench):
 
 def test_fda_numbers_come_from_the_benchmark(committed, bench):
     fda, c = bench["fda"], committed["fda_approach"]
-    assert c["evaluations"] == fda["fit"]["evaluations"] and c["seconds"] == fda["fit"]["seconds"]
+    # the whole identification as a user runs it (setup + compilation + CMA-ES), Issue #11
+    assert c["evaluations"] == fda["evaluations"] == fda["fit"]["evaluations"]
+    assert c["seconds"] == fda["seconds"] and fda["seconds"] >= fda["fit"]["seconds"]
     assert c["kinematics_rmse"]["position_mm"] == pytest.approx(max(fda["kinematics_rmse"]["position_mm"]), rel=1e-8)
     assert c["kinematics_rmse"]["angle_deg"] == pytest.approx(max(fda["kinematics_rmse"]["angle_deg"]), rel=1e-8)
     for k in ("Fz", "Mx", "My"):
