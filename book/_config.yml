@@ -5,7 +5,7 @@ author: "The gaitlib authors"
 copyright: "2026"
 logo: ""
 only_build_toc_files: true
-exclude_patterns: [".venv", ".pytest_cache", "**/.pytest_cache", "**/.ipynb_checkpoints", "book/_build", "data", "results", "benchmarks", "tests", "gaitlib", "README.md"]
+exclude_patterns: [".venv", ".peers", ".pytest_cache", "**/.pytest_cache", "**/.ipynb_checkpoints", "book/_build", "data", "results", "benchmarks", "tests", "gaitlib", "README.md"]
 
 execute:
   execute_notebooks: force

@@ -112,3 +112,13 @@ def test_no_raw_latex_in_prose(path):
         texts = ["".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "markdown"]
     bad = [hit for t in texts for hit in raw_latex(t)]
     assert not bad, f"{path.name}: TeX outside math: {bad[:5]}"
+
+
+def test_book_ignores_the_environments_make_creates():
+    """``make peers`` puts the peers' venvs in the repository; their packages' READMEs and
+    licences must not become pages of the book (they made ``make book -W`` fail)."""
+    makefile = (ROOT / "Makefile").read_text(encoding="utf-8")
+    dirs = re.findall(r"^(?:VENV|PEERS_DIR) := (\S+)$", makefile, re.M)
+    config = (ROOT / "book" / "_config.yml").read_text(encoding="utf-8")
+    excluded = re.search(r"^exclude_patterns: \[(.*)\]$", config, re.M).group(1)
+    assert len(dirs) == 2 and all(f'"{d}"' in excluded for d in dirs), (dirs, excluded)
