@@ -1144,15 +1144,10 @@ class BSPComparison:
         return rows
 
     def as_text(self, *, digits: int = 3) -> str:
-        """Rounded side-by-side table (for nbval-stable chapter output)."""
-        lines = [f"{'segment':<12}{'m ours':>9}{'m table':>9}{'dm %':>8}{'dCOM mm':>9}{'dI max %':>10}"]
-        for r in self.rows:
-            lines.append(
-                f"{r.name:<12}{r.mass_ours_kg:>9.{digits}f}{r.mass_table_kg:>9.{digits}f}"
-                f"{100 * r.mass_rel:>8.1f}{1000 * r.com_abs_m:>9.1f}{100 * r.inertia_rel_max:>10.1f}"
-            )
-        lines.append(f"{'sum':<12}{self.mass_sum_ours_kg:>9.{digits}f}{self.mass_sum_table_kg:>9.{digits}f}")
-        return "\n".join(lines)
+        """The rows of :meth:`as_rows` as fixed-width text (for a printed, nbval-stable output)."""
+        from gaitlib.results import format_table
+
+        return format_table(self.as_rows(), digits=digits)
 
 
 def compare_bsp(ours: BodyParameters, table: BodyParameters) -> BSPComparison:

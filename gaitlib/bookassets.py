@@ -241,12 +241,15 @@ def _renumber_doctree_tables(app, doctree, docname: str) -> None:
     order = document_order(env.toctree_includes, app.config.root_doc)
     if docname not in order:
         return
-    start = 0
+    counts = app.__dict__.setdefault("_gaitlib_table_counts", {})  # per build: each doctree read once
     for previous in order[:order.index(docname)]:
-        tree = env.get_doctree(previous)
-        start += sum(renumber_tables(n.astext(), 0)[1] for n in _raw_html_nodes(tree))
-        # captioned MyST/Sphinx tables (the introduction's scorecard), which numfig numbers
-        start += sum(1 for t in tree.findall(nodes.table) if t.children and isinstance(t.children[0], nodes.title))
+        if previous not in counts:
+            tree = env.get_doctree(previous)
+            counts[previous] = (sum(renumber_tables(n.astext(), 0)[1] for n in _raw_html_nodes(tree))
+                                # captioned MyST/Sphinx tables (the introduction's scorecard), numbered by numfig
+                                + sum(1 for t in tree.findall(nodes.table)
+                                      if t.children and isinstance(t.children[0], nodes.title)))
+    start = sum(counts[previous] for previous in order[:order.index(docname)])
     for node in _raw_html_nodes(doctree):
         text, count = renumber_tables(node.astext(), start)
         if count:
