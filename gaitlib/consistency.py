@@ -38,7 +38,7 @@ from gaitlib.errors import ParameterError
 from gaitlib.io import Trial
 from gaitlib.kinematics import JointCentres, joint_centres
 from gaitlib.protocol import Protocol, ProtocolTarget, ResolvedProtocol, detect_protocol, load_protocol
-from gaitlib.signal import butterworth_filter_runs, ssa_filter_runs
+from gaitlib.signal import THESIS_SSA, butterworth_filter_runs, ssa_filter_runs
 from gaitlib.model import angles_from_rotation, angular_velocity_map, build_trial_model, rotation_from_angles
 
 __all__ = [
@@ -123,7 +123,7 @@ def filter_markers(markers: Mapping[str, np.ndarray], *, filter: str | None, rat
         return dict(markers)
     stacked = np.stack(list(markers.values()), axis=1)
     if kind == "ssa":
-        opts = {"window": 10, "n_components": 2, "passes": 3} if ssa is None else dict(ssa)
+        opts = dict(THESIS_SSA) if ssa is None else dict(ssa)
         filt = ssa_filter_runs(stacked, **opts) if opts else stacked
     else:
         filt = butterworth_filter_runs(stacked, hz, rate_hz)

@@ -46,7 +46,7 @@ from gaitlib.errors import EventError, GaitlibError, PlateAssignmentError
 from gaitlib.io import Trial
 from gaitlib.protocol import Protocol, ResolvedProtocol
 from gaitlib.sharing import Wrench
-from gaitlib.signal import SplineTrajectory, fit_spline, ssa_filter
+from gaitlib.signal import THESIS_SSA, SplineTrajectory, fit_spline, ssa_filter
 
 __all__ = [
     "COMPONENTS",
@@ -68,6 +68,7 @@ __all__ = [
     "TrialIDA",
     "run_ida",
     "sharing_rmse_table",
+    "smooth_coordinates",
     "table_4_1_rmse",
     "thesis_windows",
     "total_wrench_table",
@@ -242,6 +243,17 @@ def refine_events_with_plates(trial: Trial, *, window_s: float = 0.06) -> tuple:
     return tuple(sorted(out, key=lambda e: e.time_s))
 
 
+def smooth_coordinates(t_s: np.ndarray, z: np.ndarray, *, filter: str = "ssa", ssa: dict | None = None,
+                       spline_rmse_tolerance: float = 1e-5) -> SplineTrajectory:
+    """The offline smoothing of the independent coordinates (thesis Section 4.3.2): SSA
+    again on z when the marker filter is ``"ssa"`` (options ``ssa``, default
+    :data:`gaitlib.signal.THESIS_SSA`), then quintic smoothing splines within
+    ``spline_rmse_tolerance`` (m and rad) whose analytic derivatives give ż and z̈."""
+    opts = dict(THESIS_SSA) if ssa is None else dict(ssa)
+    zf = ssa_filter(z, **opts).filtered if opts and parse_filter(filter)[0] == "ssa" else z
+    return fit_spline(t_s, zf, rmse_tolerance=spline_rmse_tolerance)
+
+
 def run_ida(
     trial: Trial,
     *,
@@ -332,9 +344,7 @@ def run_ida(
                                 height_m=height_m, measurements=measured)
     cons = solve_consistency(subject.model, targets, subject.targets)
     z = independent_coordinates(subject.model, cons.q)
-    opts = {"window": 10, "n_components": 2, "passes": 3} if ssa is None else dict(ssa)
-    zf = ssa_filter(z, **opts).filtered if opts and parse_filter(filter)[0] == "ssa" else z
-    spline = fit_spline(trial.time_s, zf, rmse_tolerance=spline_rmse_tolerance)
+    spline = smooth_coordinates(trial.time_s, z, filter=filter, ssa=ssa, spline_rmse_tolerance=spline_rmse_tolerance)
     t = trial.time_s
     q, v, a = state_from_independent(subject.model, spline.position(t), spline.velocity(t), spline.acceleration(t))
     motion = Motion(t, q, v, a)

@@ -17,11 +17,14 @@ frame ``lag_frames`` earlier. The chain per frame mirrors the offline one of
    the step is still large (a jump in the markers), the Jacobians of all targets from one
    ``computeJointJacobians`` (:class:`FrameConsistency`);
 3. its independent coordinates z (Section 4.3.2), angles unwrapped against the previous frame;
-4. z, ż, z̈ of the frame ``k = lag_frames`` back from a local polynomial least-squares fit of
-   the last ``past_frames + 1 + k`` frames (Savitzky–Golay: the smoothing and the
-   derivatives in one linear filter, three dot products with precomputed weights, in place
-   of the offline SSA + splines); the **algorithmic lag is exactly k frames**, ``k / rate``
-   s (50 ms for k = 5 at 100 Hz);
+4. z, ż, z̈ of the frame ``k = lag_frames`` back from one linear filter of the last
+   ``past_frames + 1 + k`` frames, three dot products with precomputed weights per
+   coordinate, in place of the offline SSA + splines: by default (:meth:`from_calibration`)
+   the weights are fitted, per coordinate, to reproduce the offline smoothing of the
+   calibration window (:func:`calibrated_filter_weights`, a lagged Wiener-type estimate,
+   exact on low-order polynomials); else a local polynomial least-squares fit
+   (Savitzky–Golay, :func:`local_fit_weights`). The **algorithmic lag is exactly k
+   frames**, ``k / rate`` s (50 ms for k = 5 at 100 Hz);
 5. (q, v, a) from z (:func:`state_from_independent_frame`, Eqs. 3.92–3.93, the one-frame
    form of :func:`gaitlib.consistency.state_from_independent`), one ``rnea`` → G̃ (Eq. 4.6);
 6. support phase from the plates of that frame (a foot is on the ground when its plate's
@@ -43,8 +46,10 @@ Accuracy (``benchmarks/realtime.py``): against that same-filter chain the stream
 by what streaming changes (one Gauss–Newton step, causal phases, predicted toe offs). Against
 the chapters' chain the difference is the filter: almost all of it comes from z̈ — the root
 translation's and the trunk's accelerations, through G̃ into the stance leg's frontal-plane
-moments — which the zero-phase SSA + splines smooth far more than any fit ending k frames
-after the output frame can; it shrinks with the lag.
+moments — which the zero-phase SSA + splines smooth more than a filter ending k frames after
+the output frame can. A local polynomial fit leaves the worst joint at ≈ 13 % of its range
+at 50 ms; the calibrated filter, which learns how the offline chain smooths each
+coordinate, brings it to ≈ 5 %.
 
 Conventions (lab axes, units, wrench signs) are those of :mod:`gaitlib`.
 """
@@ -86,6 +91,7 @@ __all__ = [
     "StreamFrame",
     "StreamingIDA",
     "accuracy_against_offline",
+    "calibrated_filter_weights",
     "cfp_two_plates_frame",
     "local_fit_weights",
     "offline_local_fit_torques",
@@ -158,6 +164,82 @@ def local_fit_weights(lag_frames: int, dt_s: float, *, past_frames: int | None =
     out[:2, W - pos.shape[1]:] = pos[:2]
     out[2, W - acc.shape[1]:] = acc[2]
     return out
+
+
+def calibrated_filter_weights(z_raw: np.ndarray, reference: tuple[np.ndarray, np.ndarray, np.ndarray], dt_s: float,
+                              *, lag_frames: int, past_frames: int, exact_degrees: tuple[int, int, int] = (1, 2, 3),
+                              trim_frames: int = 0) -> np.ndarray:
+    """Per-coordinate filter weights that make the stream's lagged linear filter the closest
+    one to a reference smoother: the offline chain's (SSA + quintic splines, Section 4.3.2).
+
+    For each coordinate j and derivative d (value, ẋ, ẍ), the weights w (one per sample of
+    the window: ``past_frames`` before the output frame, it, ``lag_frames`` after) minimise
+    ``Σ_n (w · z_raw[n − past … n + lag, j] − reference_d[n, j])²`` over the frames n of a
+    calibration recording, subject to exactness on polynomials: ``Σ_i w_i τ_iᵐ = d!·[m = d]``
+    for m ≤ ``exact_degrees[d]`` (τ_i the sample times relative to the output frame; a
+    constant and a ramp pass through the value row, the derivative rows annihilate a
+    constant, …, as a Savitzky–Golay fit of that degree). It is the finite-impulse-response
+    Wiener estimate of the reference at the stated lag: causal up to ``lag_frames``, fitted
+    where both are known and then applied to frames it has not seen. A tiny ridge (10⁻⁹ of
+    the mean diagonal) keeps a coordinate that hardly moves in the window well posed (its
+    weights tend to the smallest ones that meet the constraints).
+
+    Parameters
+    ----------
+    z_raw : ndarray, shape (n_frames, n_coordinates)
+        What the stream will filter: the coordinates from unfiltered markers.
+    reference : (z, ż, z̈), each ndarray (n_frames, n_coordinates)
+        The reference smoother's value and derivatives (1/s, 1/s²) on the same frames.
+    dt_s : float
+        Sample period, s.
+    trim_frames : int
+        Frames at each end of the recording left out of the fit (the reference's own end
+        effects).
+
+    Returns
+    -------
+    ndarray, shape (n_coordinates, 3, past_frames + 1 + lag_frames)
+        Oldest sample first, as :func:`local_fit_weights` per coordinate.
+    """
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    z_raw = np.asarray(z_raw, float)
+    n, nz = z_raw.shape
+    lag, past = int(lag_frames), int(past_frames)
+    W = past + 1 + lag
+    if lag < 0 or past < 0 or len(exact_degrees) != 3 or any(not d <= m < W for d, m in enumerate(exact_degrees)):
+        raise StreamError(f"calibrated filter needs lag_frames, past_frames ≥ 0 and derivative d exact up to a "
+                          f"degree in [d, window − 1] (got lag {lag}, past {past}, degrees {exact_degrees})")
+    out_frames = np.arange(past, n - lag)
+    out_frames = out_frames[(out_frames >= trim_frames) & (out_frames < n - trim_frames)]
+    ref = [np.asarray(r, float) for r in reference]
+    if any(r.shape != z_raw.shape for r in ref):
+        raise StreamError(f"reference z, ż, z̈ must each be {z_raw.shape}, got {[r.shape for r in ref]}")
+    ok = np.isfinite(z_raw).all(axis=1) & np.all([np.isfinite(r).all(axis=1) for r in ref], axis=0)
+    win = sliding_window_view(z_raw, W, axis=0)  # (n − W + 1, nz, W): window ending at frame i + W − 1
+    whole = np.array([ok[f - past:f + lag + 1].all() for f in out_frames], dtype=bool)
+    out_frames = out_frames[whole]
+    if len(out_frames) < 2 * W:
+        raise StreamError(f"calibrated filter of {W} weights needs at least {2 * W} complete calibration frames, "
+                          f"got {len(out_frames)}")
+    X = win[out_frames - past]  # (m, nz, W)
+    centre = X[:, :, past]  # the output frame's own sample: removed (exact constants), better conditioned
+    X = X - centre[:, :, None]
+    tau = np.arange(-past, lag + 1) * dt_s
+    weights = np.zeros((nz, 3, W))
+    for d in range(3):
+        C = np.vander(tau, exact_degrees[d] + 1, increasing=True).T  # (m + 1, W)
+        c = np.zeros(len(C))
+        c[d] = factorial(d)
+        k = len(C)
+        for j in range(nz):
+            A = X[:, j]
+            y = ref[d][out_frames, j] - (centre[:, j] if d == 0 else 0.0)
+            H = A.T @ A
+            H += 1e-9 * max(np.trace(H) / W, 1e-300) * np.eye(W)
+            K = np.block([[H, C.T], [C, np.zeros((k, k))]])
+            weights[j, d] = np.linalg.solve(K, np.concatenate([A.T @ y, c]))[:W]
+    return weights
 
 
 # ------------------------------------------------------------------ 1. compiled marker rules
@@ -726,6 +808,43 @@ class StreamFrame:
     gn_steps: int
 
 
+#: Calibration window at the start of a trial, s (about three strides: the calibrated filter's
+#: worst joint is 4.6 % of its range with 3 s and 5.0 % with 2 s on the real trial).
+CALIBRATION_WINDOW_S = 3.0
+#: Past span of the calibrated filter, s (20 frames at 100 Hz: within 0.3 percentage points of
+#: the best of 5–30 frames on the real trial, ``benchmarks/realtime.py``).
+CALIBRATED_PAST_S = 0.2
+#: Span at each end of the calibration window left out of the filter's fit (the end effects
+#: of SSA and the splines), s.
+CALIBRATION_TRIM_S = 0.15
+
+
+def _calibrated_weights(window: Trial, subject: SubjectModel, smoothed, *, lag_frames: int,
+                        past_frames: int) -> np.ndarray:
+    """The calibrated filter of :meth:`StreamingIDA.from_calibration`: the coordinates the
+    stream will see (consistency on the window's unfiltered markers) against the offline
+    smoothing of the window (``smoothed``: the consistency on its SSA-filtered markers,
+    then :func:`gaitlib.pipeline.smooth_coordinates`)."""
+    from gaitlib.pipeline import smooth_coordinates
+
+    model = subject.model
+    raw_targets, _ = joint_targets(window, filter="none")
+    z_raw = independent_coordinates(model, solve_consistency(model, raw_targets, subject.targets).q)
+    z_ref = independent_coordinates(model, smoothed.q)
+    # both histories are unwrapped from their own first frame: align the branches
+    z_raw[:, 3:] += 2.0 * np.pi * np.round(np.nanmean(z_ref[:, 3:] - z_raw[:, 3:], axis=0) / (2.0 * np.pi))
+    t = window.time_s
+    ok = np.isfinite(z_ref).all(axis=1)
+    if not ok.all():
+        raise StreamError(f"{window.path}: calibration window has {int((~ok).sum())} frames without a "
+                          "consistent pose; use filter='local_fit' or another window")
+    spline = smooth_coordinates(t, z_ref)
+    ref = (spline.position(t), spline.velocity(t), spline.acceleration(t))
+    return calibrated_filter_weights(z_raw, ref, 1.0 / window.marker_rate_hz, lag_frames=lag_frames,
+                                     past_frames=past_frames,
+                                     trim_frames=int(round(CALIBRATION_TRIM_S * window.marker_rate_hz)))
+
+
 class StreamingIDA:
     """Joint torques frame by frame, ``lag_frames`` frames behind the newest frame.
 
@@ -751,6 +870,11 @@ class StreamingIDA:
     acc_past_frames, acc_order : int, optional
         Past frames and order of a separate local fit for the second derivative (default:
         the same fit; :func:`local_fit_weights`). The lag stays ``lag_frames``.
+    filter_weights : ndarray, optional
+        The filter itself, in place of the local fit (then ``past_frames``, ``order`` and
+        ``acc_*`` are not used): shape (3, W), one filter for every coordinate, or
+        (n_coordinates, 3, W), one per coordinate (:func:`calibrated_filter_weights`, what
+        :meth:`from_calibration` fits by default); W − 1 − ``lag_frames`` past samples.
     threshold_N : float
         Vertical plate force above which a foot is on the ground, N.
     double_support_s : float
@@ -773,7 +897,8 @@ class StreamingIDA:
 
     def __init__(self, subject: SubjectModel, template: Trial, *, plate_of_side: dict[str, int],
                  lag_frames: int = 5, past_frames: int | None = None, order: int = 3,
-                 acc_past_frames: int | None = None, acc_order: int | None = None, threshold_N: float = 20.0,
+                 acc_past_frames: int | None = None, acc_order: int | None = None,
+                 filter_weights: np.ndarray | None = None, threshold_N: float = 20.0,
                  double_support_s: float = 0.12, gn_steps: int = 1, gn_step_tol: float = 0.05,
                  protocol: ResolvedProtocol | None = None, plate_owner: str = "cop") -> None:
         if set(plate_of_side) != set(SIDES) or not all(0 <= i < len(template.plates) for i in plate_of_side.values()):
@@ -802,15 +927,27 @@ class StreamingIDA:
         self.gn_step_tol = float(gn_step_tol)
         self.acc_past_frames = self.past_frames if acc_past_frames is None else int(acc_past_frames)
         self.acc_order = self.order if acc_order is None else int(acc_order)
-        self.weights = local_fit_weights(self.lag_frames, 1.0 / self.rate_hz, past_frames=self.past_frames,
-                                         order=self.order, acc_past_frames=self.acc_past_frames,
-                                         acc_order=self.acc_order)
-        self.window = self.weights.shape[1]
-        # weights for the circular buffer: _rotated[s] @ Z when the oldest frame is in slot s
-        W = self.window
-        self._rotated = np.zeros((W, 3, W))
+        nz = 3 + 3 * (model.njoints - 1)
+        if filter_weights is None:
+            self.weights = local_fit_weights(self.lag_frames, 1.0 / self.rate_hz, past_frames=self.past_frames,
+                                             order=self.order, acc_past_frames=self.acc_past_frames,
+                                             acc_order=self.acc_order)
+        else:
+            self.weights = np.array(filter_weights, dtype=float)
+            shape = self.weights.shape
+            if not ((len(shape) == 2 and shape[0] == 3) or (len(shape) == 3 and shape[:2] == (nz, 3))) \
+                    or shape[-1] < self.lag_frames + 1 or not np.isfinite(self.weights).all():
+                raise StreamError(f"filter_weights must be finite, (3, W) or ({nz}, 3, W) with W > lag_frames = "
+                                  f"{self.lag_frames}, got shape {shape}")
+            self.past_frames = self.acc_past_frames = shape[-1] - 1 - self.lag_frames
+        self.window = W = self.weights.shape[-1]
+        # weights for the circular buffer, when the oldest frame is in slot s: _rotated[s] @ Z (one
+        # filter) or (_rotated[s] * Zᵀ).sum(-1) (one per coordinate, _rotated (W, 3, nz, W))
+        self._per_coordinate = self.weights.ndim == 3
+        per = np.moveaxis(self.weights, 0, 1) if self._per_coordinate else self.weights
+        self._rotated = np.zeros((W,) + per.shape)
         for s in range(W):
-            self._rotated[s][:, (s + np.arange(W)) % W] = self.weights
+            self._rotated[s][..., (s + np.arange(W)) % W] = per
         self._ds_prior_s = float(double_support_s)
         self._ds_durations: list[float] = [self._ds_prior_s]
         self._ds_median_s = self._ds_prior_s
@@ -856,6 +993,7 @@ class StreamingIDA:
         self._z_prev: np.ndarray | None = None
         nz = 3 + 3 * (self.model.njoints - 1)
         self._Z = np.zeros((self.window, nz))
+        self._ZT = self._Z.T  # a view: the buffer coordinate-major
         self._plates: list = [None] * self.window
         self._n = 0
         self._contact = {s: False for s in SIDES}
@@ -864,7 +1002,8 @@ class StreamingIDA:
 
     # ------------------------------------------------------------------------- building
     @classmethod
-    def from_calibration(cls, trial: Trial, *, window_s: float = 2.0, **options) -> StreamingIDA:
+    def from_calibration(cls, trial: Trial, *, window_s: float = CALIBRATION_WINDOW_S, filter: str = "calibrated",
+                         **options) -> StreamingIDA:
         """A stream for the subject of ``trial``, calibrated on its first ``window_s`` s.
 
         The subject model is fitted (:func:`gaitlib.consistency.fit_subject_model`) on the
@@ -872,7 +1011,18 @@ class StreamingIDA:
         average over the window's loaded frames, laterally nearest to the plate's centre;
         the double supports of the window (both plates above the threshold) give the first
         prediction of their duration. Nothing after the window is used.
+
+        ``filter`` chooses the stream's filter of z: ``"calibrated"`` (default) fits one
+        lagged filter per coordinate to the offline smoothing of the same window
+        (:func:`calibrated_filter_weights` against SSA + splines,
+        :func:`gaitlib.pipeline.smooth_coordinates`; ``past_frames`` default
+        :data:`CALIBRATED_PAST_S` × rate, the window's first and last
+        :data:`CALIBRATION_TRIM_S` left out); ``"local_fit"``, the local polynomial fit of
+        ``past_frames``/``order`` (:func:`local_fit_weights`), which needs no motion in the
+        window (e.g. a static trial).
         """
+        if filter not in ("calibrated", "local_fit"):
+            raise StreamError(f"filter must be 'calibrated' or 'local_fit', got {filter!r}")
         rate = trial.marker_rate_hz
         n = int(round(window_s * rate))
         if n < 20 or n > trial.n_frames:
@@ -901,6 +1051,11 @@ class StreamingIDA:
         durations = [(b - a) / rate for a, b in _runs(both) if a > 0 and b < n]
         if durations:
             options.setdefault("double_support_s", float(np.median(durations)))
+        if filter == "calibrated" and options.get("filter_weights") is None:
+            past = options.pop("past_frames", None)
+            options["filter_weights"] = _calibrated_weights(
+                window, subject, cons, lag_frames=int(options.get("lag_frames", 5)),
+                past_frames=int(round(CALIBRATED_PAST_S * rate)) if past is None else int(past))
         return cls(subject, trial, plate_of_side=plate_of_side, **options)
 
     # -------------------------------------------------------------------------- streaming
@@ -983,7 +1138,10 @@ class StreamingIDA:
             return None
         frame = self._n - 1 - self.lag_frames
         tc = frame / self.rate_hz
-        zc, zd, zdd = self._rotated[self._n % W] @ self._Z  # oldest frame is in slot n % W
+        if self._per_coordinate:  # oldest frame is in slot n % W
+            zc, zd, zdd = (self._rotated[self._n % W] * self._ZT).sum(axis=-1)
+        else:
+            zc, zd, zdd = self._rotated[self._n % W] @ self._Z
         qc, vc, ac = self._state(zc, zd, zdd)
         t3 = time.perf_counter()
         model, data = self.model, self._data
@@ -1148,8 +1306,9 @@ def accuracy_against_offline(stream_out: dict[str, np.ndarray], offline_tau: np.
 def offline_local_fit_torques(res, weights: np.ndarray, lag_frames: int) -> np.ndarray:
     """The offline chain with the stream's filter: joint torques (n_frames, nv) of the trial
     of ``res`` (a :class:`gaitlib.pipeline.TrialIDA`, CFP) when SSA + splines are replaced
-    by the stream's local polynomial fit (``weights`` (3, W), ending ``lag_frames`` after the
-    output sample: :attr:`StreamingIDA.weights`, :func:`local_fit_weights`).
+    by the stream's filter (``weights`` (3, W) or (n_coordinates, 3, W), ending ``lag_frames``
+    after the output sample: :attr:`StreamingIDA.weights`, :func:`local_fit_weights`,
+    :func:`calibrated_filter_weights`).
 
     Same subject model, phases (plate-refined events), plates and exclusions as ``res``;
     joint targets from the unfiltered markers (:func:`gaitlib.consistency.joint_targets`,
@@ -1167,13 +1326,14 @@ def offline_local_fit_torques(res, weights: np.ndarray, lag_frames: int) -> np.n
 
     trial, model = res.trial, res.model
     W = np.asarray(weights, float)
-    past = W.shape[1] - 1 - int(lag_frames)
+    past = W.shape[-1] - 1 - int(lag_frames)
     targets, _ = joint_targets(trial, protocol=res.protocol, filter="none")
     cons = solve_consistency(model, targets, res.subject.targets)
     z = independent_coordinates(model, cons.q)
     n = len(z)
     frames = np.arange(past, n - lag_frames)
-    fit = np.einsum("dw,nzw->dnz", W, sliding_window_view(z, W.shape[1], axis=0))
+    windows = sliding_window_view(z, W.shape[-1], axis=0)
+    fit = np.einsum("zdw,nzw->dnz" if W.ndim == 3 else "dw,nzw->dnz", W, windows)
     q, v, a = state_from_independent(model, fit[0], fit[1], fit[2])
     motion = Motion(trial.time_s[frames], q, v, a)
     ida = inverse_dynamics(model, motion)
@@ -1184,7 +1344,7 @@ def offline_local_fit_torques(res, weights: np.ndarray, lag_frames: int) -> np.n
     return tau
 
 
-def stream_report(trial: Trial, *, window_s: float = 2.0, realtime: bool = False, n_frames: int | None = None,
+def stream_report(trial: Trial, *, window_s: float = CALIBRATION_WINDOW_S, realtime: bool = False, n_frames: int | None = None,
                   progress: bool | None = None, offline=None, same_filter: bool = True, **options) -> dict:
     """Replay a trial through a stream calibrated on its first ``window_s`` s and compare
     it with the offline chain (:func:`gaitlib.pipeline.run_ida`, CFP) on the same frames —
@@ -1204,7 +1364,8 @@ def stream_report(trial: Trial, *, window_s: float = 2.0, realtime: bool = False
         ``{stage: ms}`` (median of each stage of :data:`STAGES`),
         ``gn_steps_mean``, ``lag_ms`` (the algorithmic lag), ``n_frames`` (outputs compared),
         ``torque_rmse_pct_of_range`` ``{"<joint>_<axis>": %}`` (see
-        :func:`accuracy_against_offline`), ``torque_rmse_pct_of_range_max`` and, with
+        :func:`accuracy_against_offline`), ``torque_rmse_pct_of_range_max``, the same over the
+        frames after the calibration window (``…_after_window``, ``…_after_window_max``) and, with
         ``same_filter``, ``torque_rmse_pct_of_range_same_filter`` and its ``_max``.
     """
     from gaitlib.pipeline import run_ida
@@ -1214,6 +1375,7 @@ def stream_report(trial: Trial, *, window_s: float = 2.0, realtime: bool = False
     if offline is None:
         offline = run_ida(trial, methods=("cfp",))
     acc = accuracy_against_offline(out, offline.torques["cfp"], offline.model)
+    after = out["t_s"] >= trial.time_s[0] + window_s
     c = 1000.0 * out["compute_s"]
     stages = np.median(1000.0 * out["stage_s"], axis=0)
     rep = {"compute_ms_p50": float(np.percentile(c, 50)), "compute_ms_p99": float(np.percentile(c, 99)),
@@ -1223,6 +1385,10 @@ def stream_report(trial: Trial, *, window_s: float = 2.0, realtime: bool = False
            "gn_steps_mean": float(np.mean(out["gn_steps"])), "lag_ms": 1000.0 * stream.lag_s,
            "n_frames": int(len(c)), "torque_rmse_pct_of_range": acc,
            "torque_rmse_pct_of_range_max": max(acc.values())}
+    if after.sum() > 1:  # frames the calibration (subject model, filter) has not seen
+        held = accuracy_against_offline({k: v[after] for k, v in out.items()}, offline.torques["cfp"], offline.model)
+        rep["torque_rmse_pct_of_range_after_window"] = held
+        rep["torque_rmse_pct_of_range_after_window_max"] = max(held.values())
     if same_filter:
         ref = offline_local_fit_torques(offline, stream.weights, stream.lag_frames)
         same = accuracy_against_offline(out, ref, offline.model)
@@ -1238,7 +1404,11 @@ def add_parser(sub) -> None:
 
     p = sub.add_parser("stream", help="replay a trial frame by frame through the streaming IDA")
     p.add_argument("trial", type=Path, help="C3D file with one force plate per foot")
-    p.add_argument("--window", type=float, default=2.0, help="calibration window at the start, s (default 2)")
+    p.add_argument("--window", type=float, default=CALIBRATION_WINDOW_S,
+                   help=f"calibration window at the start, s (default {CALIBRATION_WINDOW_S:g})")
+    p.add_argument("--filter", choices=("calibrated", "local_fit"), default="calibrated",
+                   help="filter of the coordinates: fitted to the offline smoothing of the calibration window "
+                        "(default), or a local polynomial fit")
     p.add_argument("--lag", type=int, default=5, help="algorithmic lag in frames (default 5)")
     p.add_argument("--frames", type=int, help="replay only the first N frames")
     p.add_argument("--fast", action="store_true", help="do not wait for each frame's time (replay as fast as possible)")
@@ -1255,7 +1425,7 @@ def run(args) -> int:
     try:
         trial = load_trial(args.trial)
         rep = stream_report(trial, window_s=args.window, realtime=not args.fast, n_frames=args.frames,
-                            lag_frames=args.lag)
+                            lag_frames=args.lag, filter=args.filter)
     except (C3DError, GaitlibError, FileNotFoundError, ValueError) as exc:
         print(f"gaitlib stream: {exc}", file=sys.stderr)
         return 2
@@ -1264,10 +1434,13 @@ def run(args) -> int:
     print(f"compute per frame: p50 {rep['compute_ms_p50']:.2f} ms, p99 {rep['compute_ms_p99']:.2f} ms, "
           f"max {rep['compute_ms_max']:.2f} ms (wall); CPU p50 {rep['cpu_ms_p50']:.2f} ms, "
           f"p99 {rep['cpu_ms_p99']:.2f} ms")
-    print("joint-torque RMSE against the offline chain, % of each component's range "
-          "(SSA + splines | the stream's own local fit):")
+    print(f"filter: {args.filter}; joint-torque RMSE against the offline chain, % of each component's range "
+          "(SSA + splines | the same chain with the stream's filter):")
     acc, same = rep["torque_rmse_pct_of_range"], rep["torque_rmse_pct_of_range_same_filter"]
     joints = list(dict.fromkeys(k.rsplit("_", 1)[0] for k in acc))
     for j in joints:
         print(f"  {j:10s} " + "  ".join(f"{ax} {acc[f'{j}_{ax}']:5.1f} | {same[f'{j}_{ax}']:4.1f}" for ax in "xyz"))
+    after = rep.get("torque_rmse_pct_of_range_after_window_max")
+    print(f"worst component: {rep['torque_rmse_pct_of_range_max']:.1f} % over all frames"
+          + ("" if after is None else f", {after:.1f} % over the frames after the calibration window"))
     return 0

@@ -27,6 +27,7 @@ from scipy.interpolate import BSpline, splrep
 from scipy.signal import butter, filtfilt
 
 __all__ = [
+    "THESIS_SSA",
     "SSAResult",
     "SplineTrajectory",
     "central_second_difference",
@@ -35,6 +36,11 @@ __all__ = [
     "ssa_filter",
     "ssa_pass",
 ]
+
+
+#: SSA options of the thesis (Section 4.3.1): window L = 10, the two leading components, three
+#: passes in sequence; used on the markers and again on the independent coordinates (4.3.2).
+THESIS_SSA = {"window": 10, "n_components": 2, "passes": 3}
 
 
 def lowpass(x: np.ndarray, cutoff_hz: float, rate_hz: float, *, order: int = 4) -> np.ndarray:

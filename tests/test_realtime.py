@@ -13,6 +13,7 @@ from gaitlib.realtime import (
     StreamError,
     StreamingIDA,
     accuracy_against_offline,
+    calibrated_filter_weights,
     cfp_two_plates_frame,
     local_fit_weights,
     offline_local_fit_torques,
@@ -52,6 +53,74 @@ def test_split_local_fit_is_exact_for_its_orders():
     np.testing.assert_allclose(w @ P.polyval(t, quad), [0.3, -1.2, 8.0], atol=1e-8)
 
 
+def _smooth_noisy_series(n: int, nz: int, dt: float) -> np.ndarray:
+    """Seeded smooth random histories plus white noise (n, nz)."""
+    rng = np.random.default_rng(7)
+    t = np.arange(n) * dt
+    freqs = rng.uniform(0.5, 3.0, size=(4, nz))
+    phases = rng.uniform(0, 2 * np.pi, size=(4, nz))
+    smooth = np.sin(2 * np.pi * freqs[None] * t[:, None, None] + phases[None]).sum(axis=1)
+    return smooth + 0.01 * rng.normal(size=(n, nz)) + np.linspace(0, 1, n)[:, None]
+
+
+def test_calibrated_filter_recovers_a_known_filter():
+    """Known answer: when the reference is itself a lagged linear filter of the raw series
+    that meets the exactness constraints (a different Savitzky–Golay fit per coordinate:
+    order 3, 20 past frames, lag 5), the calibrated weights are that filter (to 10⁻⁴ of each
+    row's largest weight)."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    dt, lag, past = 0.01, 5, 20
+    z = _smooth_noisy_series(400, 2, dt)
+    truth = np.stack([savitzky_golay_coefficients(lag, 3, dt, past_frames=past),
+                      local_fit_weights(lag, dt, past_frames=past, order=4, acc_past_frames=12, acc_order=3)])
+    ref = [np.full_like(z, np.nan) for _ in range(3)]
+    win = sliding_window_view(z, past + 1 + lag, axis=0)  # (n − W + 1, nz, W)
+    for j in range(2):
+        for d in range(3):
+            ref[d][past:len(z) - lag, j] = win[:, j] @ truth[j, d]
+    w = calibrated_filter_weights(z, ref, dt, lag_frames=lag, past_frames=past, trim_frames=3)
+    assert w.shape == (2, 3, past + 1 + lag)
+    rel = np.abs(w - truth).max(axis=-1) / np.abs(truth).max(axis=-1)  # per coordinate and derivative
+    assert rel.max() < 1e-4, rel  # measured ≤ 2.4e-5: the 1e-9 ridge on nearly collinear windows
+
+
+def test_calibrated_filter_is_exact_on_polynomials_and_smooths():
+    """Fitted to a zero-phase smoother of noisy data (a centred 41-frame quadratic fit), the
+    weights still reproduce a ramp's value, a quadratic's ẋ and a cubic's ẍ exactly (the
+    constraints), and their value output is closer to the smoother than the raw series is."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    dt, lag, past = 0.01, 5, 20
+    z = _smooth_noisy_series(600, 1, dt)
+    sg = savitzky_golay_coefficients(20, 2, dt, past_frames=20)
+    ref = [np.full_like(z, np.nan) for _ in range(3)]
+    for d in range(3):
+        ref[d][20:-20, 0] = sliding_window_view(z[:, 0], 41) @ sg[d]
+    w = calibrated_filter_weights(z, ref, dt, lag_frames=lag, past_frames=past)[0]
+    t = np.arange(-past, lag + 1) * dt + 0.2
+    P = np.polynomial.polynomial
+    assert w[0] @ P.polyval(t, [0.4, 2.0]) == pytest.approx(0.4 + 2.0 * 0.2, abs=1e-9)
+    assert w[1] @ P.polyval(t, [0.4, 2.0, -3.0]) == pytest.approx(2.0 - 6.0 * 0.2, abs=1e-7)
+    assert w[2] @ P.polyval(t, [0.4, 2.0, -3.0, 5.0]) == pytest.approx(-6.0 + 30.0 * 0.2, abs=1e-4)
+    est = sliding_window_view(z[:, 0], past + 1 + lag) @ w[0]  # output frames past … n − lag − 1
+    frames = np.arange(past, len(z) - lag)
+    ok = np.isfinite(ref[0][frames, 0])
+    err_filter = np.sqrt(np.mean((est[ok] - ref[0][frames[ok], 0]) ** 2))
+    err_raw = np.sqrt(np.mean((z[frames[ok], 0] - ref[0][frames[ok], 0]) ** 2))
+    assert err_filter < 0.7 * err_raw
+
+
+def test_calibrated_filter_rejects_bad_input():
+    z = _smooth_noisy_series(60, 2, 0.01)
+    with pytest.raises(StreamError, match="at least 52 complete calibration frames"):
+        calibrated_filter_weights(z, (z, z, z), 0.01, lag_frames=5, past_frames=20)
+    with pytest.raises(StreamError, match="must each be"):
+        calibrated_filter_weights(z, (z, z, z[:, :1]), 0.01, lag_frames=5, past_frames=5)
+    with pytest.raises(StreamError, match="exact up to"):
+        calibrated_filter_weights(z, (z, z, z), 0.01, lag_frames=1, past_frames=1, exact_degrees=(1, 2, 3))
+
+
 def test_local_fit_rejects_bad_windows():
     with pytest.raises(StreamError, match="order ≤"):
         savitzky_golay_coefficients(1, 3, 0.01)
@@ -88,6 +157,32 @@ def test_stream_torques_follow_the_offline_chain(replay, trial_ida):
     assert {"double", "single_left", "single_right"} <= phases
 
 
+def test_calibrated_stream_follows_the_offline_chain(trial, trial_ida):
+    """The default stream (:meth:`StreamingIDA.from_calibration`: the filter fitted to the
+    offline smoothing of the first 3 s) on 7 s of the real trial: every joint component within
+    6 % of its range of the offline chain, also on the frames after the calibration window
+    (measured ≤ 4.7 % over the whole trial), where the local polynomial fit of the same lag
+    errs by more than twice as much; the lag stays 50 ms."""
+    stream = StreamingIDA.from_calibration(trial, lag_frames=5)
+    assert stream.weights.shape == (3 + 3 * (trial_ida.model.njoints - 1), 3, 26)
+    assert stream.lag_s == pytest.approx(0.05)
+    out = stream.replay(trial, n_frames=700, progress=False)
+    after = out["t_s"] >= trial.time_s[0] + 3.0
+    acc = accuracy_against_offline(out, trial_ida.torques["cfp"], trial_ida.model)
+    held = accuracy_against_offline({k: v[after] for k, v in out.items()}, trial_ida.torques["cfp"], trial_ida.model)
+    assert after.sum() > 350
+    assert max(acc.values()) < 6.0, acc
+    assert max(held.values()) < 6.0, held
+    sg = StreamingIDA.from_calibration(trial, lag_frames=5, filter="local_fit")
+    acc_sg = accuracy_against_offline(sg.replay(trial, n_frames=700, progress=False), trial_ida.torques["cfp"],
+                                      trial_ida.model)
+    assert max(acc_sg.values()) > 2 * max(acc.values())
+    with pytest.raises(StreamError, match="filter must be"):
+        StreamingIDA.from_calibration(trial, filter="butterworth")
+    with pytest.raises(StreamError, match="filter_weights must be"):
+        StreamingIDA(trial_ida.subject, trial, plate_of_side=trial_ida.plate_of_side, filter_weights=np.ones((2, 9)))
+
+
 def test_stream_rejects_bad_frames(trial, trial_ida):
     stream = StreamingIDA(trial_ida.subject, trial, plate_of_side=trial_ida.plate_of_side)
     with pytest.raises(StreamError, match=r"markers must be \(\d+, 3\)"):
@@ -99,10 +194,11 @@ def test_stream_rejects_bad_frames(trial, trial_ida):
 
 
 def test_stream_cli_prints_latency_and_accuracy(trial_file, capsys):
-    """``gaitlib stream`` calibrates on the first 2 s, replays, and prints the numbers."""
+    """``gaitlib stream`` calibrates on the first 3 s, replays, and prints the numbers; the
+    calibrated filter spans 20 past frames + the output + 5 (the first output after 26)."""
     assert cli.main(["stream", str(trial_file), "--fast", "--frames", "130"]) == 0
     out = capsys.readouterr().out
-    assert "120 frames streamed, lag 50 ms" in out
+    assert "105 frames streamed, lag 50 ms" in out and "filter: calibrated" in out
     assert "p50" in out and "p99" in out and "ankle_r" in out
 
 
