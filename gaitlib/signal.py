@@ -249,13 +249,26 @@ class SplineTrajectory:
         return self._eval(t, 2)
 
 
-def fit_spline(t_s: np.ndarray, x: np.ndarray, *, rmse_tolerance: float, degree: int = 5) -> SplineTrajectory:
+def _available_cores() -> int:
+    """Cores this process may run on (its CPU affinity where the OS reports it)."""
+    import os
+
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def fit_spline(t_s: np.ndarray, x: np.ndarray, *, rmse_tolerance: float, degree: int = 5,
+               workers: int | None = None) -> SplineTrajectory:
     """Smoothing B-splines through ``x(t)`` whose residual RMSE is at most ``rmse_tolerance``
     for every coordinate (thesis Section 4.3.2, Reinsch/``spaps`` style).
 
     FITPACK (``scipy.interpolate.splrep``) places the fewest knots for which the residual
     sum of squares is ≤ ``s`` (to 0.1 %); each coordinate is fitted with
-    ``s = 0.998 · n · rmse_tolerance²``.
+    ``s = 0.998 · n · rmse_tolerance²``. The coordinates are fitted in ``workers`` threads
+    (default: the cores this process may use); FITPACK releases the GIL and each fit is
+    independent, so the splines are the same, bit for bit, for any number of workers.
 
     Parameters
     ----------
@@ -274,7 +287,18 @@ def fit_spline(t_s: np.ndarray, x: np.ndarray, *, rmse_tolerance: float, degree:
     flat = x.reshape(len(x), -1)
     n = len(t_s)
     s = 0.998 * n * rmse_tolerance**2  # FITPACK meets s to ±0.1 %: stay below the bound
-    splines = tuple(BSpline(*splrep(t_s, flat[:, j], k=degree, s=s)) for j in range(flat.shape[1]))
+
+    def one(j: int) -> BSpline:
+        return BSpline(*splrep(t_s, flat[:, j], k=degree, s=s))
+
+    n_workers = min(flat.shape[1], _available_cores() if workers is None else max(int(workers), 1))
+    if n_workers > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=n_workers) as pool:
+            splines = tuple(pool.map(one, range(flat.shape[1])))
+    else:
+        splines = tuple(one(j) for j in range(flat.shape[1]))
     resid = np.column_stack([spl(t_s) for spl in splines]) - flat
     rmse = np.sqrt((resid**2).mean(axis=0))
     return SplineTrajectory(splines=splines, coordinate_shape=x.shape[1:], t_start_s=float(t_s[0]),

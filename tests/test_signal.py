@@ -60,6 +60,25 @@ def test_spline_derivatives_are_the_exact_ones_of_a_smooth_signal():
     assert (spl.rmse <= 1e-7).all()
 
 
+def test_spline_fit_is_the_same_in_threads_as_in_one_loop():
+    """The threaded fit (FITPACK releases the GIL) gives each coordinate the spline of a plain
+    serial ``splrep`` loop, bit for bit, for 1, 2 and 4 workers."""
+    from scipy.interpolate import splrep
+
+    rng = np.random.default_rng(3)
+    t = np.arange(0, 4, 0.01)
+    x = np.cumsum(rng.normal(scale=1e-3, size=(len(t), 2, 3)), axis=0)
+    s = 0.998 * len(t) * (2e-4) ** 2
+    serial = [splrep(t, x.reshape(len(t), -1)[:, j], k=5, s=s) for j in range(6)]
+    for workers in (1, 2, 4):
+        spl = signal.fit_spline(t, x, rmse_tolerance=2e-4, workers=workers)
+        assert spl.coordinate_shape == (2, 3)
+        for j, (knots, coef, k) in enumerate(serial):
+            np.testing.assert_array_equal(spl.splines[j].t, knots)
+            np.testing.assert_array_equal(spl.splines[j].c, coef)
+            assert spl.splines[j].k == k == 5
+
+
 def test_spline_derivatives_match_finite_differences_of_itself():
     rng = np.random.default_rng(2)
     t = np.arange(0, 2, 0.01)
