@@ -383,6 +383,7 @@ def solve_consistency(
     max_iter: int = 50,
     damping: float = 1e-10,
     batched: bool | None = None,
+    workers: int | None = None,
 ) -> ConsistencyResult:
     """Weighted least-squares configuration per frame (Pinocchio counterpart of Eq. 4.1).
 
@@ -419,6 +420,10 @@ def solve_consistency(
         ``batched=True`` (then it only starts frame 0 if that frame falls back).
     batched : bool, optional
         Choose the solver (see above); default automatic.
+    workers : int, optional
+        Threads of the all-frames solver, each on its own block of frames (NumPy releases the
+        GIL in its array kernels); default: the cores this process may use. Every frame's
+        iterations are its own, so the solution does not depend on the number of workers.
     """
     data = model.createData()
     n = len(targets.time_s)
@@ -452,8 +457,9 @@ def solve_consistency(
         batched = not q0_given and n >= _BATCH_MIN_FRAMES
     todo = np.arange(n)
     if batched and tree is not None and n:
-        todo = _solve_all_frames(model, tree, targets, spec, fids, valid, sqrt_w, is_pt, Q, res_m, res_rad, iters,
-                                 conv, axis_length_m=axis_length_m, tol=tol, max_iter=max_iter, damping=damping)
+        todo = _solve_all_frames_threaded(model, tree, targets, spec, fids, valid, sqrt_w, is_pt, Q, res_m, res_rad,
+                                          iters, conv, axis_length_m=axis_length_m, tol=tol, max_iter=max_iter,
+                                          damping=damping, workers=workers)
     for k in todo:  # frame by frame, each from the previous frame's solution
         q = np.array(Q[k - 1] if k > 0 else q0, dtype=float)
         for it in range(1, max_iter + 1):
@@ -730,6 +736,38 @@ def _initial_poses(model: pin.Model, tree: _Tree, targets: Targets, spec: tuple[
     p = targets.points[root[0].source]
     q[:, :3] = p - (Rw[:, 0] @ f.placement.translation if f.parentJoint == 1 else 0.0)
     return q
+
+
+#: Fewest frames per thread of the all-frames solver (below it one thread does all).
+_FRAMES_PER_WORKER = 200
+
+
+def _solve_all_frames_threaded(model: pin.Model, tree: _Tree, targets: Targets, spec: tuple[Target, ...],
+                               fids: list[int], valid: np.ndarray, sqrt_w: np.ndarray, is_pt: np.ndarray,
+                               Q: np.ndarray, res_m: np.ndarray, res_rad: np.ndarray, iters: np.ndarray,
+                               conv: np.ndarray, *, workers: int | None, **options) -> np.ndarray:
+    """:func:`_solve_all_frames` on contiguous blocks of frames, one thread each; returns the
+    frames left for the frame-by-frame solver (all blocks together, in order)."""
+    from gaitlib.signal import _available_cores
+
+    n = len(targets.time_s)
+    k = _available_cores() if workers is None else max(int(workers), 1)
+    k = max(1, min(k, n // _FRAMES_PER_WORKER))
+    if k == 1:
+        return _solve_all_frames(model, tree, targets, spec, fids, valid, sqrt_w, is_pt, Q, res_m, res_rad, iters,
+                                 conv, **options)
+    from concurrent.futures import ThreadPoolExecutor
+
+    blocks = np.array_split(np.arange(n), k)
+
+    def solve(idx: np.ndarray) -> np.ndarray:
+        sl = slice(idx[0], idx[-1] + 1)  # basic slices: views, filled in place
+        left = _solve_all_frames(model, tree, targets.select(sl), spec, fids, valid[sl], sqrt_w, is_pt, Q[sl],
+                                 res_m[sl], res_rad[sl], iters[sl], conv[sl], **options)
+        return left + idx[0]
+
+    with ThreadPoolExecutor(max_workers=k) as pool:
+        return np.concatenate(list(pool.map(solve, blocks)))
 
 
 def _solve_all_frames(model: pin.Model, tree: _Tree, targets: Targets, spec: tuple[Target, ...], fids: list[int],

@@ -154,6 +154,22 @@ def test_batched_solve_hands_frames_with_missing_targets_to_the_frame_by_frame_s
     assert _max_tangent_difference(model, seq.q[held], bat.q[held]) < 1e-5
 
 
+def test_batched_solve_in_threads_equals_one_thread(model):
+    """Blocks of frames solved in two threads (each frame iterates on its own) give the
+    single-thread solution bit for bit — also for the frames of the second block handed to the
+    frame-by-frame solver (a gap in the shank's axes there)."""
+    targets = _noisy_targets(model, n=450, seed=8)
+    axes = dict(targets.axes)
+    axes["RS"] = axes["RS"].copy()
+    axes["RS"][300:304] = np.nan
+    gappy = C.Targets(targets.time_s, targets.points, axes)
+    one = C.solve_consistency(model, gappy, workers=1)
+    two = C.solve_consistency(model, gappy, workers=2)
+    assert one.undetermined_frames[300:304].all() and one.undetermined_frames.sum() == 4
+    for key in ("q", "residual_rms_m", "angle_rms_rad", "iterations", "converged"):
+        np.testing.assert_array_equal(getattr(two, key), getattr(one, key), err_msg=key)
+
+
 def test_batched_kinematics_match_pinocchio(model):
     """Forward kinematics, integrate, log₃ / Jlog₃ and the quaternion of a rotation, array
     versions against Pinocchio's own, on random configurations."""
