@@ -9,8 +9,9 @@ Same frames, same model (exported by :mod:`gaitlib.export`), same foot wrenches 
   :func:`gaitlib.dynamics.joint_torques` (target ≤ 1e-6 N·m on identical inputs: OpenSim's
   ``InverseDynamicsSolver``, biorbd's ``InverseDynamics``); OpenSim's ID tool, which takes
   its own spline derivatives of the coordinates, is reported apart;
-* speed of IDA + joint moments, one run: gaitlib (``inverse_dynamics`` + ``joint_torques``),
-  biorbd, OpenSim's solver, each against a bare ``pinocchio.rnea`` loop;
+* speed of IDA + joint moments, one run: gaitlib (``inverse_dynamics`` + ``joint_torques`` on
+  its RNEA, as ``run_ida`` does it; ``gaitlib_closed_form``: ``joint_torques`` recomputing
+  the RNEA), biorbd, OpenSim's solver, each against a bare ``pinocchio.rnea`` loop;
 * whole chain: gaitlib C3D → joint moments (``load_trial`` + ``run_ida``, CFP) against
   OpenSim's IK tool on the exported ``.trc`` + its ID tool.
 
@@ -55,8 +56,13 @@ def main() -> None:
     valid = np.isfinite(ours).all(axis=1)
     d = model.createData()
     bare = best_of(lambda: [pin.rnea(model, d, motion.q[k], motion.v[k], motion.a[k]) for k in range(n)], 5)
-    step = best_of(lambda: (inverse_dynamics(model, motion), joint_torques(model, motion, feet)), 5)
-    step_cf = best_of(lambda: (inverse_dynamics(model, motion), joint_torques(model, motion, feet, closed_form=True)), 5)
+    def ida_step():  # as run_ida does it: the moments reuse the inverse dynamics' own RNEA
+        ida = inverse_dynamics(model, motion)
+        return joint_torques(model, motion, feet, motion_torques=ida.tau_tilde)
+
+    step = best_of(ida_step, 5)
+    # joint_torques with its defaults alone (closed form, recomputing that RNEA)
+    step_cf = best_of(lambda: (inverse_dynamics(model, motion), joint_torques(model, motion, feet)), 5)
     chain = best_of(lambda: run_ida(load_trial(path), methods=("cfp",)), 3)
     keep = sys.argv[1] if len(sys.argv) > 1 else None  # optional: a folder to keep the exchanged files in
     with tempfile.TemporaryDirectory(prefix="gaitlib_peers_") as tmp:

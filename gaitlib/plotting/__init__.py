@@ -26,6 +26,7 @@ from gaitlib.plotting.ida import (
     pig_single_support_scatter,
     segment_lengths_before_after,
     sharing_double_support,
+    speed_and_peers,
     ssa_filtering,
     ssa_spectra,
     stride_moments_vs_pig,

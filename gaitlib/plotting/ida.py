@@ -11,8 +11,8 @@ from matplotlib.figure import Figure
 from gaitlib.plotting.style import COLORS
 from gaitlib.signal import SSAResult
 
-__all__ = ["joint_moments_per_stride", "sharing_double_support", "ssa_filtering", "ssa_spectra", "segment_lengths_before_after",
-           "stride_moments_vs_pig", "total_wrench_comparison"]
+__all__ = ["joint_moments_per_stride", "sharing_double_support", "speed_and_peers", "ssa_filtering", "ssa_spectra",
+           "segment_lengths_before_after", "stride_moments_vs_pig", "total_wrench_comparison"]
 
 _COMP = ("Fx (N)", "Fy (N)", "Fz (N)", "Mx (N·m)", "My (N·m)", "Mz (N·m)")
 
@@ -234,6 +234,53 @@ def joint_moments_per_stride(t_s: np.ndarray, moments_Nm: dict[tuple[str, str], 
                 ax.set_title(f"{side} leg: {len(per)} strides ({n_complete} complete), n ≥ 3 per point")
         axes[-1, c].set_xlabel("% of stride (foot strike to foot strike; dashed: mean foot off)")
     axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    plt.close(fig)
+    return fig
+
+
+def speed_and_peers(peers: dict, realtime: dict) -> Figure:
+    """The speed section: IDA + joint moments in units of a bare ``pinocchio.rnea`` loop,
+    gaitlib against biorbd and OpenSim's solver (log scale); the whole chain C3D → joint
+    moments against OpenSim IK + ID (s); the streaming joint-torque RMSE per joint component
+    (% of its range) with the calibrated filter and with the local polynomial fit, both
+    50 ms late, against the offline chain. Inputs: ``results/peers.json`` and
+    ``results/benchmarks_realtime.json``."""
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), gridspec_kw={"width_ratios": [1, 0.8, 1.6]})
+    ratio = peers["ida_ratio_vs_bare_rnea"]
+    names = [("gaitlib", "gaitlib"), ("biorbd", "biorbd 1.12.4"), ("opensim", "OpenSim 4.6 solver")]
+    vals = [ratio[k] for k, _ in names]
+    ax = axes[0]
+    bars = ax.barh([n for _, n in names], vals, color=[COLORS["ours"], COLORS["contact"], COLORS["pig"]])
+    ax.set_xscale("log")
+    ax.invert_yaxis()
+    for b, v in zip(bars, vals):
+        ax.text(v * 1.1, b.get_y() + b.get_height() / 2, f"{v:.1f}×", va="center", fontsize=8)
+    ax.set(xlabel="IDA + joint moments / bare rnea loop", xlim=(1, 3 * max(vals)),
+           title=f"{peers['n_frames']} frames, same model and feet")
+    ax = axes[1]
+    chain = peers["chain_seconds"]
+    ax.bar(["gaitlib"], [chain["gaitlib"]], color=COLORS["ours"])
+    ax.bar(["OpenSim"], [chain["opensim_ik"]], color=COLORS["pig"], label="IK tool")
+    ax.bar(["OpenSim"], [chain["opensim_id_tool"]], bottom=[chain["opensim_ik"]], color="0.8", label="ID tool")
+    for x, v in ((0, chain["gaitlib"]), (1, chain["opensim_ik_id"])):
+        ax.text(x, v, f"{v:.2f} s", ha="center", va="bottom", fontsize=8)
+    ax.set(ylabel="C3D → joint moments (s)", ylim=(0, 1.2 * chain["opensim_ik_id"]), title="whole chain, one run")
+    ax.legend(fontsize=8, loc="upper left")
+    ax = axes[2]
+    cal = realtime["torque_rmse_pct_of_range"]
+    sg = realtime["local_fit"]["torque_rmse_pct_of_range"]
+    keys = list(cal)
+    x = np.arange(len(keys))
+    ax.bar(x - 0.2, [sg[k] for k in keys], 0.4, color="0.7", label="local cubic fit")
+    ax.bar(x + 0.2, [cal[k] for k in keys], 0.4, color=COLORS["ours"], label="calibrated filter")
+    ax.axhline(5.0, color="k", lw=0.8, ls="--", label="target 5 %")
+    ax.set_xticks(x, [k.replace("_", " ") for k in keys], rotation=90, fontsize=7)
+    ax.set(ylabel="stream − offline, RMSE (% of range)",
+           title=f"streaming, {realtime['lag_ms']:.0f} ms lag")
+    ax.legend(fontsize=8)
+    for a in axes:
+        a.grid(alpha=0.3, axis="x" if a is axes[0] else "y")
     fig.tight_layout()
     plt.close(fig)
     return fig
