@@ -7,8 +7,23 @@ operational frame of the Pinocchio model — joint centres ``J_*``, extreme poin
 a marker) as the :mod:`gaitlib.model` trial model. Each spherical joint becomes three
 rotations about the child body's x, y, z axes, body-fixed (``R = Rx(θ1)·Ry(θ2)·Rz(θ3)``);
 the free-flyer root adds three translations along the lab axes before them. In OpenSim these
-are ``CustomJoint`` s: its ``BallJoint`` is not used because OpenSim's ID tool treats the
-speeds of Ball/Free joints as time derivatives of their coordinates, which they are not.
+are ``CustomJoint`` s by default (``u = θ̇``).
+
+``write_osim(..., spherical="ball")`` writes each spherical joint as an OpenSim 4 ``BallJoint``
+instead (the root stays the CustomJoint, so only the spherical joints differ). OpenSim runs
+its Simbody ``MobilizedBody::Ball`` on Euler angles (``Model::initializeState`` sets
+``setUseEulerAngles``): the three coordinates are the same body-fixed x–y–z angles (a fourth,
+unused q slot per ball), so ``coordinates.mot`` is its configuration too (benchmarks/peers.py
+checks every body's pose in OpenSim 4.6 against the CustomJoint model: ≤ 1e-15), but its
+generalised speeds are the angular velocity of the child relative to the parent in the parent
+frame, ``u = R ω_child`` (:func:`ball_speeds_from_motion`), and its generalised forces are the
+joint moment in the parent frame (``moments_from_generalised_forces(..., spherical="ball")``).
+OpenSim's ID tool feeds every u the spline derivative of its coordinate (``u = θ̇``), which is
+wrong for a BallJoint: measured on the real trial (benchmarks/peers.py, ``results/peers.json``,
+``opensim_balljoint``) its joint moments are off by up to about 30 N·m at the hips (root force
+and moment by about 60 N and 45 N·m), all of it from ``u = θ̇`` (the solver fed ``u = θ̇``
+gives the same to 1e-2 N·m), while OpenSim's solver on the BallJoint model with the right u
+agrees with us to 1e-9 N·m. Hence the CustomJoint default.
 
 Coordinates (:func:`coordinates_from_motion`) convert a Pinocchio motion (q, v, a) to those
 angles and their first and second time derivatives; :func:`moments_from_generalised_forces`
@@ -46,6 +61,7 @@ __all__ = [
     "ExportError",
     "add_parser",
     "angles_xyz",
+    "ball_speeds_from_motion",
     "body_name",
     "export_trial",
     "coordinate_names",
@@ -64,6 +80,8 @@ __all__ = [
 ]
 
 SIDES = ("left", "right")
+#: Ways :func:`write_osim` writes a spherical joint (OpenSim ``CustomJoint`` or ``BallJoint``).
+SPHERICAL_JOINTS = ("custom", "ball")
 
 
 class ExportError(ValueError):
@@ -179,21 +197,57 @@ def coordinates_from_motion(model: pin.Model, motion: Motion, *, h: float = 1e-6
     return C, Cd, Cdd
 
 
-def moments_from_generalised_forces(model: pin.Model, coords: np.ndarray, Q: np.ndarray) -> np.ndarray:
+def ball_speeds_from_motion(model: pin.Model, motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+    """Generalised speeds u and their time derivatives u̇ of the ``spherical="ball"`` model
+    (:func:`write_osim`) for a Pinocchio motion, in the columns of :func:`coordinate_names`.
+
+    The root (CustomJoint) has ``u = θ̇``, as :func:`coordinates_from_motion`. A BallJoint is
+    Simbody's ``MobilizedBody::Ball``: its u is the angular velocity of the child relative to
+    the parent expressed in the parent (F) frame, ``u = ω_F = R ω_child`` with ``R =
+    rotation_xyz(θ)`` and ω_child the body-frame Ω of Eq. (3.92) (Pinocchio's spherical
+    velocity); ``u̇ = R ω̇_child`` (``Ṙ ω_child = R (ω_child × ω_child) = 0``). Not ``θ̇``:
+    that is what OpenSim's ID tool feeds it (the spline derivative of each coordinate).
+
+    Returns
+    -------
+    speeds, accelerations : ndarray, shape (n, 3 + 3·(njoints − 1))
+        m/s and rad/s for u, m/s² and rad/s² for u̇.
+    """
+    C, U, Ud = coordinates_from_motion(model, motion)
+    for j in range(2, model.njoints):
+        iv, cols = model.joints[j].idx_v, slice(3 * j, 3 * j + 3)
+        R = rotation_xyz(C[:, cols])
+        U[:, cols] = np.einsum("nij,nj->ni", R, motion.v[:, iv:iv + 3])
+        Ud[:, cols] = np.einsum("nij,nj->ni", R, motion.a[:, iv:iv + 3])
+    return U, Ud
+
+
+def moments_from_generalised_forces(model: pin.Model, coords: np.ndarray, Q: np.ndarray, *,
+                                    spherical: str = "custom") -> np.ndarray:
     """gaitlib's joint torques (n, nv) from the generalised forces Q (n, nc) of the exported
     coordinates (as an OpenSim or biorbd inverse dynamics returns them).
 
-    Power balance ``Qᵀ θ̇ = τᵀ v``: a rotation block gives ``M_child = E⁻ᵀ Q_θ``; the root
-    translations (lab axes) give the force in the lab, rotated into the root frame.
+    Power balance ``Qᵀ u = τᵀ v`` (virtual power, Eqs. 3.87–3.88): with ``u = θ̇``
+    (``spherical="custom"``, the CustomJoint / biorbd model) a rotation block gives
+    ``M_child = E⁻ᵀ Q_θ`` (E of Eq. 3.93); the root translations (lab axes) give the force in
+    the lab, rotated into the root frame. With ``spherical="ball"`` the spherical joints'
+    ``u = R ω_child`` (:func:`ball_speeds_from_motion`), so their Q is the moment in the
+    parent frame and ``M_child = Rᵀ Q``; the root is converted as before.
     """
+    if spherical not in SPHERICAL_JOINTS:
+        raise ExportError(f"moments_from_generalised_forces: spherical={spherical!r}; expected one of "
+                          f"{SPHERICAL_JOINTS}")
     n = len(coords)
     tau = np.zeros((n, model.nv))
     R0 = rotation_xyz(coords[:, 3:6])
     tau[:, :3] = np.einsum("nji,nj->ni", R0, Q[:, :3])
     for j in range(1, model.njoints):
         cols = slice(3 * j, 3 * j + 3)
-        E = euler_rate_matrix(coords[:, cols])
-        m = np.linalg.solve(np.swapaxes(E, -1, -2), Q[:, cols][..., None])[..., 0]
+        if spherical == "ball" and j > 1:
+            m = np.einsum("nji,nj->ni", rotation_xyz(coords[:, cols]), Q[:, cols])
+        else:
+            E = euler_rate_matrix(coords[:, cols])
+            m = np.linalg.solve(np.swapaxes(E, -1, -2), Q[:, cols][..., None])[..., 0]
         iv = model.joints[j].idx_v + (3 if j == 1 else 0)
         tau[:, iv:iv + 3] = m
     return tau
@@ -219,10 +273,22 @@ def _vec(x) -> str:
     return " ".join(f"{float(v):.17g}" for v in x)
 
 
-def write_osim(model: pin.Model, path: str | Path) -> Path:
-    """OpenSim 4 model (``.osim``): bodies, CustomJoints (x–y–z body-fixed rotations; root
-    with lab translations first), markers; gravity of the Pinocchio model."""
+def write_osim(model: pin.Model, path: str | Path, *, spherical: str = "custom") -> Path:
+    """OpenSim 4 model (``.osim``): bodies, joints, markers; gravity of the Pinocchio model.
+
+    Parameters
+    ----------
+    spherical : {"custom", "ball"}
+        ``"custom"``: every joint is a ``CustomJoint`` (x–y–z body-fixed rotations; root with
+        lab translations first). ``"ball"``: each spherical joint is an OpenSim ``BallJoint``
+        (Simbody ``MobilizedBody::Ball``; OpenSim runs it on body-fixed x–y–z Euler angles,
+        the same coordinates, but its speeds are the angular velocity, see
+        :func:`ball_speeds_from_motion`); the root stays the same CustomJoint, so that only
+        the spherical joints differ between the two files.
+    """
     _check_model(model)
+    if spherical not in SPHERICAL_JOINTS:
+        raise ExportError(f"write_osim: spherical={spherical!r}; expected one of {SPHERICAL_JOINTS}")
     path = Path(path)
     names = coordinate_names(model)
     bodies, joints = [], []
@@ -243,14 +309,13 @@ def write_osim(model: pin.Model, path: str | Path) -> Path:
             <range>{'-10 10' if '_t' in c[len(jname):] else '-6.2831853071795862 6.2831853071795862'}</range>
             <clamped>false</clamped>
           </Coordinate>""" for c in coords)
-        rot = [c for c in coords if c.endswith(("_rx", "_ry", "_rz"))]
-        tra = [c for c in coords if c.endswith(("_tx", "_ty", "_tz"))]
-        axes = []
-        for k, c in enumerate(rot):
-            axes.append(_transform_axis(f"rotation{k + 1}", c, np.eye(3)[k]))
-        for k in range(3):
-            axes.append(_transform_axis(f"translation{k + 1}", tra[k] if tra else None, np.eye(3)[k]))
-        joints.append(f"""      <CustomJoint name="{escape(jname)}">
+        ball = spherical == "ball" and j > 1
+        kind = "BallJoint" if ball else "CustomJoint"
+        transform = "" if ball else f"""
+        <SpatialTransform>
+{_spatial_transform(coords)}
+        </SpatialTransform>"""
+        joints.append(f"""      <{kind} name="{escape(jname)}">
         <socket_parent_frame>{escape(jname)}_parent</socket_parent_frame>
         <socket_child_frame>{escape(jname)}_child</socket_child_frame>
         <coordinates>
@@ -267,11 +332,8 @@ def write_osim(model: pin.Model, path: str | Path) -> Path:
             <translation>0 0 0</translation>
             <orientation>0 0 0</orientation>
           </PhysicalOffsetFrame>
-        </frames>
-        <SpatialTransform>
-{chr(10).join(axes)}
-        </SpatialTransform>
-      </CustomJoint>""")
+        </frames>{transform}
+      </{kind}>""")
     markers = [f"""      <Marker name="{escape(name)}">
         <socket_parent_frame>/bodyset/{escape(body_name(model, j))}</socket_parent_frame>
         <location>{_vec(p)}</location>
@@ -305,6 +367,16 @@ def write_osim(model: pin.Model, path: str | Path) -> Path:
 </OpenSimDocument>
 """, encoding="utf-8")
     return path
+
+
+def _spatial_transform(coords: list[str]) -> str:
+    """A CustomJoint's six TransformAxis: rotations about x, y, z (body-fixed, in this order),
+    then translations along the parent's x, y, z (constant 0 without ``*_t?`` coordinates)."""
+    rot = [c for c in coords if c.endswith(("_rx", "_ry", "_rz"))]
+    tra = [c for c in coords if c.endswith(("_tx", "_ty", "_tz"))]
+    axes = [_transform_axis(f"rotation{k + 1}", c, np.eye(3)[k]) for k, c in enumerate(rot)]
+    axes += [_transform_axis(f"translation{k + 1}", tra[k] if tra else None, np.eye(3)[k]) for k in range(3)]
+    return "\n".join(axes)
 
 
 def _transform_axis(name: str, coordinate: str | None, axis: np.ndarray) -> str:

@@ -1,5 +1,6 @@
 """gaitlib.export: the exported parameterisation against a second formulation (a Pinocchio
-model read back from the .bioMod, one-axis joints), the .osim contents, and the trial files."""
+model read back from the .bioMod, one-axis joints), the .osim contents (CustomJoint and
+BallJoint models), the BallJoint speeds and moments, and the trial files."""
 
 from __future__ import annotations
 
@@ -88,6 +89,115 @@ def test_osim_holds_the_bodies_joints_and_markers(exported, trial_ida):
     np.testing.assert_allclose(offset, m.jointPlacements[m.getJointId("knee_r")].translation, atol=1e-15)
     markers = {mk.get("name") for mk in root.find("MarkerSet/objects")}
     assert {"J_ankle_r", "J_hip_l", "E_heel_r"} <= markers
+
+
+@pytest.fixture(scope="module")
+def ball_osim(exported, trial_ida):
+    d, _, _ = exported
+    return X.write_osim(trial_ida.model, d / "model_ball.osim", spherical="ball")
+
+
+def test_osim_ball_joints_coordinates_and_frames(ball_osim, trial_ida):
+    """``spherical="ball"``: the root stays a CustomJoint (six TransformAxis), each spherical
+    joint is a BallJoint without a SpatialTransform, with its three coordinates ``_rx, _ry,
+    _rz`` in OpenSim's order (Rotation1X, 2Y, 3Z) and offset frames on the right bodies at
+    the joint placement."""
+    m = trial_ida.model
+    root = ET.parse(ball_osim).getroot().find("Model")
+    joints = list(root.find("JointSet/objects"))
+    assert [j.tag for j in joints] == ["CustomJoint"] + ["BallJoint"] * (m.njoints - 2)
+    assert len(joints[0].findall("SpatialTransform/TransformAxis")) == 6
+    assert [c.get("name") for c in root.iter("Coordinate")] == X.coordinate_names(m)
+    for j, joint in zip(range(2, m.njoints), joints[1:]):
+        name = m.names[j]
+        assert joint.get("name") == name and joint.find("SpatialTransform") is None
+        assert [c.get("name") for c in joint.find("coordinates")] == [f"{name}_r{a}" for a in "xyz"]
+        frames = {f.get("name"): f for f in joint.find("frames")}
+        assert joint.find("socket_parent_frame").text == f"{name}_parent"
+        assert joint.find("socket_child_frame").text == f"{name}_child"
+        parent, child = frames[f"{name}_parent"], frames[f"{name}_child"]
+        assert parent.find("socket_parent").text == f"/bodyset/{X.body_name(m, m.parents[j])}"
+        assert child.find("socket_parent").text == f"/bodyset/{X.body_name(m, j)}"
+        np.testing.assert_array_equal(np.array(parent.find("translation").text.split(), float),
+                                      m.jointPlacements[j].translation)
+        for f in (parent, child):
+            assert f.find("orientation").text == "0 0 0"
+        assert child.find("translation").text == "0 0 0"
+
+
+def test_osim_ball_differs_from_default_only_in_the_joints(exported, ball_osim, trial_ida):
+    """The default export is the ``spherical="custom"`` one, byte for byte; turning its
+    non-root CustomJoints into BallJoints (tag renamed, SpatialTransform dropped) gives the
+    BallJoint file's tree exactly: bodies, frames, coordinates, markers and gravity unchanged."""
+    d, default, _ = exported
+    custom = X.write_osim(trial_ida.model, d / "model_custom.osim", spherical="custom")
+    assert default.read_bytes() == custom.read_bytes()
+    tree = ET.parse(default).getroot()
+    for joint in list(tree.find("Model/JointSet/objects"))[1:]:
+        joint.tag = "BallJoint"
+        joint.remove(joint.find("SpatialTransform"))
+    canon = [ET.canonicalize(ET.tostring(t), strip_text=True) for t in (tree, ET.parse(ball_osim).getroot())]
+    assert canon[0] == canon[1]
+
+
+def test_osim_refuses_an_unknown_joint_kind(trial_ida, tmp_path):
+    with pytest.raises(X.ExportError, match="spherical='gimbal'"):
+        X.write_osim(trial_ida.model, tmp_path / "m.osim", spherical="gimbal")
+    with pytest.raises(X.ExportError, match="spherical='gimbal'"):
+        X.moments_from_generalised_forces(trial_ida.model, np.zeros((1, 24)), np.zeros((1, 24)), spherical="gimbal")
+
+
+def _shifted(model, motion, h_s: float):
+    """The motion a time ``h_s`` later to second order: q ⊕ (h v + h²/2 a), v + h a."""
+    import pinocchio as pin
+
+    from gaitlib.dynamics import Motion
+
+    q = np.array([pin.integrate(model, qk, h_s * vk + 0.5 * h_s**2 * ak)
+                  for qk, vk, ak in zip(motion.q, motion.v, motion.a)])
+    return Motion(motion.t_s + h_s, q, motion.v + h_s * motion.a, motion.a)
+
+
+def test_ball_speeds_are_the_angular_velocity_in_the_parent_frame(trial_ida):
+    """u of a BallJoint = (Ṙ Rᵀ)∨ with R = rotation_xyz(θ) and Ṙ by a central difference
+    along θ̇ (ω in the parent frame); u̇ = central time difference of u along the motion
+    (q ⊕ ±h(v ± h a/2), v ± h a), on 100 real frames; the root keeps u = θ̇."""
+    m = trial_ida.model
+    motion = trial_ida.motion.select(np.arange(300, 400))
+    C, Cd, Cdd = X.coordinates_from_motion(m, motion)
+    U, Ud = X.ball_speeds_from_motion(m, motion)
+    np.testing.assert_array_equal(U[:, :6], Cd[:, :6])
+    np.testing.assert_array_equal(Ud[:, :6], Cdd[:, :6])
+    h = 1e-6
+    for j in range(2, m.njoints):
+        cols = slice(3 * j, 3 * j + 3)
+        R = X.rotation_xyz(C[:, cols])
+        Rd = (X.rotation_xyz(C[:, cols] + h * Cd[:, cols]) - X.rotation_xyz(C[:, cols] - h * Cd[:, cols])) / (2 * h)
+        W = Rd @ np.swapaxes(R, -1, -2)
+        np.testing.assert_allclose(U[:, cols], np.stack([W[:, 2, 1], W[:, 0, 2], W[:, 1, 0]], -1), atol=1e-7)
+    assert np.abs(U[:, 6:] - Cd[:, 6:]).max() > 0.1  # u ≠ θ̇ on this motion: the ID tool's mistake matters
+    ht = 1e-5
+    up, _ = X.ball_speeds_from_motion(m, _shifted(m, motion, ht))
+    um, _ = X.ball_speeds_from_motion(m, _shifted(m, motion, -ht))
+    np.testing.assert_allclose(Ud[:, 6:], (up - um)[:, 6:] / (2 * ht), atol=1e-5)
+
+
+def test_ball_moments_balance_power(trial_ida):
+    """``spherical="ball"``: the joint torques τ from generalised forces Q satisfy
+    ``τᵀ v = Qᵀ u`` per spherical joint with u from :func:`ball_speeds_from_motion` (and the
+    root as for the CustomJoint model), for random Q on 100 real frames."""
+    m = trial_ida.model
+    motion = trial_ida.motion.select(np.arange(300, 400))
+    C, _, _ = X.coordinates_from_motion(m, motion)
+    U, _ = X.ball_speeds_from_motion(m, motion)
+    Q = np.random.default_rng(15).normal(scale=20.0, size=C.shape)
+    tau = X.moments_from_generalised_forces(m, C, Q, spherical="ball")
+    np.testing.assert_array_equal(tau[:, :6], X.moments_from_generalised_forces(m, C, Q)[:, :6])
+    for j in range(2, m.njoints):
+        iv, cols = m.joints[j].idx_v, slice(3 * j, 3 * j + 3)
+        np.testing.assert_allclose(np.einsum("ni,ni->n", tau[:, iv:iv + 3], motion.v[:, iv:iv + 3]),
+                                   np.einsum("ni,ni->n", Q[:, cols], U[:, cols]), rtol=1e-12, atol=1e-10)
+        assert np.abs(tau[:, iv:iv + 3] - Q[:, cols]).max() > 1.0  # the parent-to-child rotation is not identity
 
 
 def test_export_cli_writes_every_file(tmp_path, trial_file, monkeypatch, trial_ida):
