@@ -9,10 +9,15 @@ Usage: ``.peers/opensim/bin/python benchmarks/peer_opensim.py WORKDIR``. Reads t
   with gravity and the foot wrenches as applied body forces (spatial forces about each
   body's origin, in ground, indexed by mobilised body), best of 3 wall times. Simbody orders
   q, u and the generalised forces by mobilised body (tree depth), not as the CoordinateSet:
-  the order is found once by setting one speed at a time;
+  the order is found once by setting one value, then one speed, at a time;
 * ``Q_tool`` — the ID tool on ``coordinates.mot`` with ``external_loads.xml`` (its own spline
   derivatives) and its wall time;
-* the IK tool's wall time on ``markers.trc`` (whole-chain comparison: IK + ID tool).
+* the IK tool's wall time on ``markers.trc`` (whole-chain comparison: IK + ID tool);
+* with ``model_ball.osim`` (BallJoints): ``Q_ball_solver`` (the solver with u =
+  ``ball_speeds``, the angular velocity in the parent frame), ``Q_ball_solver_qdot`` (u =
+  θ̇, as the ID tool sets it), ``Q_ball_tool`` (the ID tool, ``ball_id_tool_seconds``) and
+  ``ball_pose_error_max`` (every body's pose in ground against the CustomJoint model, every
+  10th frame).
 """
 
 import sys
@@ -30,72 +35,89 @@ def read_sto(path: Path) -> tuple[list[str], np.ndarray]:
     return names, np.loadtxt(lines[start + 1:], ndmin=2)
 
 
-def main() -> None:
-    work = Path(sys.argv[1])
-    d = np.load(work / "inputs.npz")
-    names = [str(x) for x in d["coordinate_names"]]
-    C, Cd, Cdd, t = d["coords"], d["speeds"], d["accelerations"], d["t_s"]
-    model = osim.Model(str(work / "model.osim"))
-    state = model.initSystem()
+def coordinate_slots(model, state, names: list[str]) -> tuple[list[int], list[int]]:
+    """For each of our columns, its coordinate's index in Simbody's q and in u. Simbody orders
+    the mobilities by mobilised body (tree depth), not as the CoordinateSet, and a Ball
+    mobiliser holds 4 q slots (the 4th unused with Euler angles): found by setting one
+    coordinate value, then one speed, at a time."""
     cs = model.getCoordinateSet()
-    # Simbody orders the mobilities by mobilised body (tree depth), not as the CoordinateSet:
-    # find each coordinate's place in u by setting its speed alone
-    order = [0] * cs.getSize()  # u index → our column
+    q_slot, u_slot = [0] * len(names), [0] * len(names)
     for i in range(cs.getSize()):
         for j in range(cs.getSize()):
+            cs.get(j).setValue(state, 0.5 if j == i else 0.0, False)
             cs.get(j).setSpeedValue(state, 1.0 if j == i else 0.0)
-        u = state.getU()
-        order[next(k for k in range(state.getNU()) if u.get(k) == 1.0)] = names.index(cs.get(i).getName())
+        q, u = state.getQ(), state.getU()
+        col = names.index(cs.get(i).getName())
+        q_slot[col] = next(k for k in range(state.getNQ()) if q.get(k) == 0.5)
+        u_slot[col] = next(k for k in range(state.getNU()) if u.get(k) == 1.0)
+    return q_slot, u_slot
+
+
+def solver_forces(model, state, slots: tuple[list[int], list[int]], d, C: np.ndarray, U: np.ndarray,
+                  Ud: np.ndarray) -> np.ndarray:
+    """``InverseDynamicsSolver`` frame by frame on coordinates C, speeds U and their rates Ud
+    (our columns; ``slots`` from :func:`coordinate_slots`), gravity and the foot wrenches as
+    applied body forces; generalised forces (n, nc) in our columns."""
+    q_slot, u_slot = slots
     solver = osim.InverseDynamicsSolver(model)
     matter_n = model.getBodySet().getSize() + 1
     bodies = [model.getBodySet().get(i) for i in range(model.getBodySet().getSize())]
     g = model.getGravity()
     feet = {str(d[f"{s}_segment"]): (d[f"{s}_moment_Nm"], d[f"{s}_force_N"]) for s in ("left", "right")}
-    n = len(C)
     zero_mob = osim.Vector(state.getNU(), 0.0)
+    nc = len(q_slot)
+    out = np.empty((len(C), nc))
+    for k in range(len(C)):
+        Qk, Uk = osim.Vector(state.getNQ(), 0.0), osim.Vector(state.getNU(), 0.0)
+        udot = osim.Vector(state.getNU(), 0.0)
+        for c in range(nc):
+            Qk.set(q_slot[c], float(C[k, c]))
+            Uk.set(u_slot[c], float(U[k, c]))
+            udot.set(u_slot[c], float(Ud[k, c]))
+        state.setQ(Qk)
+        state.setU(Uk)
+        model.realizeVelocity(state)
+        F = osim.VectorOfSpatialVec(matter_n, osim.SpatialVec(osim.Vec3(0), osim.Vec3(0)))
+        for b in bodies:  # gravity at each COM, as a spatial force about the body origin
+            p = b.getPositionInGround(state).to_numpy()
+            com = b.findStationLocationInGround(state, b.getMassCenter()).to_numpy()
+            w = b.getMass() * np.array([g.get(0), g.get(1), g.get(2)])
+            torque = np.cross(com - p, w)
+            F.set(b.getMobilizedBodyIndex(), osim.SpatialVec(osim.Vec3(*torque), osim.Vec3(*w)))
+        for name, (m, f) in feet.items():
+            b = model.getBodySet().get(name)
+            p = b.getPositionInGround(state).to_numpy()
+            i = b.getMobilizedBodyIndex()
+            old = F.get(i)
+            torque = m[k] - np.cross(p, f[k]) + old.get(0).to_numpy()
+            force = f[k] + old.get(1).to_numpy()
+            F.set(i, osim.SpatialVec(osim.Vec3(*torque), osim.Vec3(*force)))
+        tau = solver.solve(state, udot, zero_mob, F)
+        out[k] = [tau.get(u_slot[c]) for c in range(nc)]
+    return out
 
-    def loop():
-        out = np.empty((n, len(order)))
-        for k in range(n):
-            Qk, Uk = osim.Vector(state.getNQ(), 0.0), osim.Vector(state.getNU(), 0.0)
-            for i in range(cs.getSize()):  # every mobiliser here has q̇ = u, in the same order
-                Qk.set(i, float(C[k, order[i]]))
-                Uk.set(i, float(Cd[k, order[i]]))
-            state.setQ(Qk)
-            state.setU(Uk)
-            model.realizeVelocity(state)
-            udot = osim.Vector(state.getNU(), 0.0)
-            for i in range(cs.getSize()):
-                udot.set(i, float(Cdd[k, order[i]]))
-            F = osim.VectorOfSpatialVec(matter_n, osim.SpatialVec(osim.Vec3(0), osim.Vec3(0)))
-            for b in bodies:  # gravity at each COM, as a spatial force about the body origin
-                p = b.getPositionInGround(state).to_numpy()
-                com = b.findStationLocationInGround(state, b.getMassCenter()).to_numpy()
-                w = b.getMass() * np.array([g.get(0), g.get(1), g.get(2)])
-                torque = np.cross(com - p, w)
-                F.set(b.getMobilizedBodyIndex(), osim.SpatialVec(osim.Vec3(*torque), osim.Vec3(*w)))
-            for name, (m, f) in feet.items():
-                b = model.getBodySet().get(name)
-                p = b.getPositionInGround(state).to_numpy()
-                i = b.getMobilizedBodyIndex()
-                old = F.get(i)
-                torque = m[k] - np.cross(p, f[k]) + old.get(0).to_numpy()
-                force = f[k] + old.get(1).to_numpy()
-                F.set(i, osim.SpatialVec(osim.Vec3(*torque), osim.Vec3(*force)))
-            tau = solver.solve(state, udot, zero_mob, F)
-            row = np.empty(len(order))
-            for i in range(cs.getSize()):
-                row[order[i]] = tau.get(i)
-            out[k] = row
-        return out
 
-    times = []
-    for _ in range(3):
-        t0 = time.perf_counter()
-        Q_solver = loop()
-        times.append(time.perf_counter() - t0)
+def body_poses(model, state, slots: tuple[list[int], list[int]], C: np.ndarray) -> np.ndarray:
+    """Every body's rotation and origin in ground, ``(n, n_bodies, 3, 4)``, at coordinates C."""
+    q_slot, _ = slots
+    bodies = [model.getBodySet().get(i) for i in range(model.getBodySet().getSize())]
+    out = np.empty((len(C), len(bodies), 3, 4))
+    for k in range(len(C)):
+        Qk = osim.Vector(state.getNQ(), 0.0)
+        for c in range(len(q_slot)):
+            Qk.set(q_slot[c], float(C[k, c]))
+        state.setQ(Qk)
+        model.realizePosition(state)
+        for b, body in enumerate(bodies):
+            T = body.getTransformInGround(state)
+            out[k, b, :, :3] = [[T.R().get(i, j) for j in range(3)] for i in range(3)]
+            out[k, b, :, 3] = T.p().to_numpy()
+    return out
 
-    # ID tool on the coordinates file (its own splines) with the external loads
+
+def id_tool(model, work: Path, t: np.ndarray, names: list[str], out_name: str) -> tuple[np.ndarray, float]:
+    """OpenSim's ID tool on ``coordinates.mot`` (its own GCV splines and their derivatives)
+    with ``external_loads.xml``: generalised forces (n, nc) in our columns and wall time (s)."""
     tool = osim.InverseDynamicsTool()
     tool.setModel(model)
     tool.setCoordinatesFileName(str(work / "coordinates.mot"))
@@ -104,16 +126,45 @@ def main() -> None:
     tool.setStartTime(float(t[0]))
     tool.setEndTime(float(t[-1]))
     tool.setResultsDir(str(work))
-    tool.setOutputGenForceFileName("opensim_id.sto")
+    tool.setOutputGenForceFileName(out_name)
     t0 = time.perf_counter()
     tool.run()
-    id_tool_s = time.perf_counter() - t0
-    cols, data = read_sto(work / "opensim_id.sto")
-    Q_tool = np.full((n, len(names)), np.nan)
+    seconds = time.perf_counter() - t0
+    cols, data = read_sto(work / out_name)
+    Q = np.full((len(t), len(names)), np.nan)
     for j, c in enumerate(cols[1:], start=1):
         base = c.rsplit("_", 1)[0]
-        if base in names and len(data) == n:
-            Q_tool[:, names.index(base)] = data[:, j]
+        if base in names and len(data) == len(t):
+            Q[:, names.index(base)] = data[:, j]
+    return Q, seconds
+
+
+def main() -> None:
+    work = Path(sys.argv[1])
+    d = np.load(work / "inputs.npz")
+    names = [str(x) for x in d["coordinate_names"]]
+    C, Cd, Cdd, t = d["coords"], d["speeds"], d["accelerations"], d["t_s"]
+    model = osim.Model(str(work / "model.osim"))
+    state = model.initSystem()
+    slots = coordinate_slots(model, state, names)
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        Q_solver = solver_forces(model, state, slots, d, C, Cd, Cdd)
+        times.append(time.perf_counter() - t0)
+    poses = body_poses(model, state, slots, C[::10])  # before the ID tool re-initialises the model's system
+    Q_tool, id_tool_s = id_tool(model, work, t, names, "opensim_id.sto")
+    out = {}
+    if (work / "model_ball.osim").exists():  # BallJoint model: same coordinates, u = ω in the parent frame
+        ball = osim.Model(str(work / "model_ball.osim"))
+        ball_state = ball.initSystem()
+        ball_slots = coordinate_slots(ball, ball_state, names)
+        out["Q_ball_solver"] = solver_forces(ball, ball_state, ball_slots, d, C, d["ball_speeds"],
+                                             d["ball_accelerations"])
+        out["Q_ball_solver_qdot"] = solver_forces(ball, ball_state, ball_slots, d, C, Cd, Cdd)  # u = θ̇, as the tool
+        # the same coordinates must put every body at the same pose in both models
+        out["ball_pose_error_max"] = np.abs(body_poses(ball, ball_state, ball_slots, C[::10]) - poses).max()
+        out["Q_ball_tool"], out["ball_id_tool_seconds"] = id_tool(ball, work, t, names, "opensim_id_ball.sto")
 
     # IK tool on the marker-derived joint centres
     ik = osim.InverseKinematicsTool()
@@ -127,7 +178,7 @@ def main() -> None:
     ik.run()
     ik_s = time.perf_counter() - t0
     np.savez(work / "opensim.npz", Q_solver=Q_solver, solver_seconds=min(times), Q_tool=Q_tool,
-             id_tool_seconds=id_tool_s, ik_seconds=ik_s, version=osim.__version__)
+             id_tool_seconds=id_tool_s, ik_seconds=ik_s, version=osim.__version__, **out)
     print(f"opensim: solver {min(times) * 1000:.1f} ms, ID tool {id_tool_s:.2f} s, IK {ik_s:.2f} s")
 
 

@@ -9,6 +9,17 @@ Same frames, same model (exported by :mod:`gaitlib.export`), same foot wrenches 
   :func:`gaitlib.dynamics.joint_torques` (target ≤ 1e-6 N·m on identical inputs: OpenSim's
   ``InverseDynamicsSolver``, biorbd's ``InverseDynamics``); OpenSim's ID tool, which takes
   its own spline derivatives of the coordinates, is reported apart;
+* OpenSim with BallJoints (``write_osim(..., spherical="ball")``, root unchanged), same
+  ``coordinates.mot`` and external loads: its ID tool (``opensim_id_tool_balljoint_interior``
+  and ``opensim_balljoint``: per joint, root force and moment, median) sets u = θ̇, the
+  spline derivative of each coordinate, but a Ball mobiliser's u is the angular velocity in
+  the parent frame and its generalised forces the moment in that frame (converted with
+  ``spherical="ball"``). Checks: the solver on the BallJoint model with the right u
+  (:func:`gaitlib.export.ball_speeds_from_motion`) must agree with us to round-off
+  (``opensim_balljoint_solver``); fed u = θ̇ as the tool does, it reproduces the tool's error
+  (``opensim_balljoint_solver_qdot_as_u``; ``id_tool_vs_solver_qdot_as_u_interior_max_Nm``
+  is what is left, the splines); every body's pose with the same coordinates in both models
+  (``pose_vs_customjoint_max``);
 * speed of IDA + joint moments, one run: gaitlib (``inverse_dynamics`` + ``joint_torques`` on
   its RNEA, as ``run_ida`` does it; ``gaitlib_closed_form``: ``joint_torques`` recomputing
   the RNEA), biorbd, OpenSim's solver, each against a bare ``pinocchio.rnea`` loop;
@@ -69,8 +80,11 @@ def main() -> None:
         work = Path(keep or tmp)
         work.mkdir(parents=True, exist_ok=True)
         X.export_trial(path, work, sharing="cfp")
+        X.write_osim(model, work / "model_ball.osim", spherical="ball")
         C, Cd, Cdd = X.coordinates_from_motion(model, motion)
+        U_ball, Ud_ball = X.ball_speeds_from_motion(model, motion)
         inputs = {"coords": C, "speeds": Cd, "accelerations": Cdd, "t_s": motion.t_s,
+                  "ball_speeds": U_ball, "ball_accelerations": Ud_ball,
                   "coordinate_names": np.array(X.coordinate_names(model))}
         for side, w in feet.items():
             at0 = w.at(np.zeros(3))
@@ -83,19 +97,42 @@ def main() -> None:
         bio = dict(np.load(work / "biorbd.npz"))
         osm = dict(np.load(work / "opensim.npz"))
 
-    def agreement(Q: np.ndarray, cols: slice = slice(None)) -> float:
-        theirs = X.moments_from_generalised_forces(model, C, Q)
-        return float(np.nanmax(np.abs(theirs[valid, cols] - ours[valid, cols])))
+    def agreement(Q: np.ndarray, cols: slice = slice(None), *, spherical: str = "custom",
+                  rows: np.ndarray = valid) -> float:
+        theirs = X.moments_from_generalised_forces(model, C, Q, spherical=spherical)
+        return float(np.nanmax(np.abs(theirs[rows, cols] - ours[rows, cols])))
 
-    tool_rows = valid & np.isfinite(osm["Q_tool"]).all(axis=1)
-    inner = tool_rows & (np.arange(n) > 10) & (np.arange(n) < n - 10)  # the ID tool's spline ends left out
-    tool_theirs = X.moments_from_generalised_forces(model, C, np.nan_to_num(osm["Q_tool"]))
+    def interior(Q: np.ndarray) -> np.ndarray:  # the ID tool's spline ends left out
+        return valid & np.isfinite(Q).all(axis=1) & (np.arange(n) > 10) & (np.arange(n) < n - 10)
+
+    inner, ball_inner = interior(osm["Q_tool"]), interior(osm["Q_ball_tool"])
+    joints = slice(6, None)  # the spherical joints (the root is the same CustomJoint in both models)
+    ball_tool = X.moments_from_generalised_forces(model, C, np.nan_to_num(osm["Q_ball_tool"]), spherical="ball")
+    ball_error = np.abs(ball_tool - ours)[ball_inner]
     numbers = {
         "n_frames": n,
         "n_frames_compared": int(valid.sum()),
         "agreement_max_Nm": {"biorbd": agreement(bio["Q"]), "opensim": agreement(osm["Q_solver"]),
                              "opensim_root_only": agreement(osm["Q_solver"], slice(0, 6)),
-                             "opensim_id_tool_interior": float(np.max(np.abs(tool_theirs[inner] - ours[inner])))},
+                             "opensim_id_tool_interior": agreement(osm["Q_tool"], rows=inner),
+                             "opensim_balljoint_solver": agreement(osm["Q_ball_solver"], spherical="ball"),
+                             "opensim_balljoint_solver_qdot_as_u": agreement(osm["Q_ball_solver_qdot"],
+                                                                             spherical="ball"),
+                             "opensim_id_tool_balljoint_interior": agreement(osm["Q_ball_tool"], spherical="ball",
+                                                                             rows=ball_inner)},
+        "opensim_balljoint": {  # ID tool on the BallJoint model, interior frames, against ours
+            "id_tool_interior_joints_max_Nm": float(ball_error[:, joints].max()),
+            "id_tool_interior_joints_median_Nm": float(np.median(ball_error[:, joints])),
+            "id_tool_interior_root_force_max_N": float(ball_error[:, :3].max()),
+            "id_tool_interior_root_moment_max_Nm": float(ball_error[:, 3:6].max()),
+            "id_tool_interior_max_by_joint_Nm": {
+                model.names[j]: float(ball_error[:, model.joints[j].idx_v:model.joints[j].idx_v + 3].max())
+                for j in range(2, model.njoints)},
+            "id_tool_vs_solver_qdot_as_u_interior_max_Nm": float(np.max(np.abs(
+                ball_tool - X.moments_from_generalised_forces(model, C, osm["Q_ball_solver_qdot"],
+                                                              spherical="ball"))[ball_inner])),
+            "pose_vs_customjoint_max": float(osm["ball_pose_error_max"]),  # rotation entries (1) and origins (m)
+            "id_tool_seconds": float(osm["ball_id_tool_seconds"])},
         "ida_seconds": {"gaitlib": step, "gaitlib_closed_form": step_cf, "biorbd": float(bio["seconds"]),
                         "opensim": float(osm["solver_seconds"]), "bare_rnea": bare},
         "ida_ratio_vs_bare_rnea": {"gaitlib": step / bare, "gaitlib_closed_form": step_cf / bare,
