@@ -20,10 +20,11 @@ frame, ``u = R ω_child`` (:func:`ball_speeds_from_motion`), and its generalised
 joint moment in the parent frame (``moments_from_generalised_forces(..., spherical="ball")``).
 OpenSim's ID tool feeds every u the spline derivative of its coordinate (``u = θ̇``), which is
 wrong for a BallJoint: measured on the real trial (benchmarks/peers.py, ``results/peers.json``,
-``opensim_balljoint``) its joint moments are off by up to about 30 N·m at the hips (root force
-and moment by about 60 N and 45 N·m), all of it from ``u = θ̇`` (the solver fed ``u = θ̇``
-gives the same to 1e-2 N·m), while OpenSim's solver on the BallJoint model with the right u
-agrees with us to 1e-9 N·m. Hence the CustomJoint default.
+``opensim_balljoint``, OpenSim 4.6) its joint moments are off by up to 32 N·m at the hips
+(17 N·m knees, 1 N·m ankles, median 0.2 N·m; root force and moment by 57 N and 45 N·m), all of
+it from ``u = θ̇`` (the solver fed ``u = θ̇`` gives the same to 6e-3 N·m), while OpenSim's
+solver on the BallJoint model with the right u agrees with us to 5e-10 N·m (CustomJoint
+model, ID tool: 4e-3 N·m). Hence the CustomJoint default.
 
 Coordinates (:func:`coordinates_from_motion`) convert a Pinocchio motion (q, v, a) to those
 angles and their first and second time derivatives; :func:`moments_from_generalised_forces`
