@@ -11,8 +11,8 @@ Usage: ``.peers/opensim/bin/python benchmarks/peer_opensim.py WORKDIR``. Reads t
   q, u and the generalised forces by mobilised body (tree depth), not as the CoordinateSet:
   the order is found once by setting one value, then one speed, at a time;
 * ``Q_tool`` — the ID tool on ``coordinates.mot`` with ``external_loads.xml`` (its own spline
-  derivatives) and its wall time;
-* the IK tool's wall time on ``markers.trc`` (whole-chain comparison: IK + ID tool);
+  derivatives) and its wall time, the least of 3 runs;
+* the IK tool's wall time on ``markers.trc``, the least of 3 runs (whole-chain comparison: IK + ID tool);
 * with ``model_ball.osim`` (BallJoints): ``Q_ball_solver`` (the solver with u =
   ``ball_speeds``, the angular velocity in the parent frame), ``Q_ball_solver_qdot`` (u =
   θ̇, as the ID tool sets it), ``Q_ball_tool`` (the ID tool, ``ball_id_tool_seconds``) and
@@ -139,6 +139,24 @@ def id_tool(model, work: Path, t: np.ndarray, names: list[str], out_name: str) -
     return Q, seconds
 
 
+#: Runs of each timed tool; the least wall time counts (load spikes of a shared machine).
+REPEATS = 3
+
+
+def ik_tool(model, work: Path, t: np.ndarray) -> float:
+    """OpenSim's IK tool on the marker-derived joint centres (``markers.trc``): wall time (s)."""
+    ik = osim.InverseKinematicsTool()
+    ik.setModel(model)
+    ik.setMarkerDataFileName(str(work / "markers.trc"))
+    ik.setStartTime(float(t[0]))
+    ik.setEndTime(float(t[-1]))
+    ik.setOutputMotionFileName(str(work / "opensim_ik.mot"))
+    ik.set_report_errors(False)
+    t0 = time.perf_counter()
+    ik.run()
+    return time.perf_counter() - t0
+
+
 def main() -> None:
     work = Path(sys.argv[1])
     d = np.load(work / "inputs.npz")
@@ -154,6 +172,8 @@ def main() -> None:
         times.append(time.perf_counter() - t0)
     poses = body_poses(model, state, slots, C[::10])  # before the ID tool re-initialises the model's system
     Q_tool, id_tool_s = id_tool(model, work, t, names, "opensim_id.sto")
+    for _ in range(REPEATS - 1):  # wall time: the least of REPEATS runs, as gaitlib's chain in peers.py
+        id_tool_s = min(id_tool_s, id_tool(model, work, t, names, "opensim_id.sto")[1])
     out = {}
     if (work / "model_ball.osim").exists():  # BallJoint model: same coordinates, u = ω in the parent frame
         ball = osim.Model(str(work / "model_ball.osim"))
@@ -166,17 +186,7 @@ def main() -> None:
         out["ball_pose_error_max"] = np.abs(body_poses(ball, ball_state, ball_slots, C[::10]) - poses).max()
         out["Q_ball_tool"], out["ball_id_tool_seconds"] = id_tool(ball, work, t, names, "opensim_id_ball.sto")
 
-    # IK tool on the marker-derived joint centres
-    ik = osim.InverseKinematicsTool()
-    ik.setModel(model)
-    ik.setMarkerDataFileName(str(work / "markers.trc"))
-    ik.setStartTime(float(t[0]))
-    ik.setEndTime(float(t[-1]))
-    ik.setOutputMotionFileName(str(work / "opensim_ik.mot"))
-    ik.set_report_errors(False)
-    t0 = time.perf_counter()
-    ik.run()
-    ik_s = time.perf_counter() - t0
+    ik_s = min(ik_tool(model, work, t) for _ in range(REPEATS))
     np.savez(work / "opensim.npz", Q_solver=Q_solver, solver_seconds=min(times), Q_tool=Q_tool,
              id_tool_seconds=id_tool_s, ik_seconds=ik_s, version=osim.__version__, **out)
     print(f"opensim: solver {min(times) * 1000:.1f} ms, ID tool {id_tool_s:.2f} s, IK {ik_s:.2f} s")

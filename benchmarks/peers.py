@@ -23,8 +23,9 @@ Same frames, same model (exported by :mod:`gaitlib.export`), same foot wrenches 
 * speed of IDA + joint moments, one run: gaitlib (``inverse_dynamics`` + ``joint_torques`` on
   its RNEA, as ``run_ida`` does it; ``gaitlib_closed_form``: ``joint_torques`` recomputing
   the RNEA), biorbd, OpenSim's solver, each against a bare ``pinocchio.rnea`` loop;
-* whole chain: gaitlib C3D → joint moments (``load_trial`` + ``run_ida``, CFP) against
-  OpenSim's IK tool on the exported ``.trc`` + its ID tool.
+* whole chain: gaitlib C3D → joint moments (``load_trial`` + ``run_ida``, CFP; the least of
+  three runs before and three after the peers) against OpenSim's IK tool on the exported
+  ``.trc`` + its ID tool (each the least of three runs).
 
 Run: ``make peers`` (or ``.venv/bin/python benchmarks/peers.py`` once the peer venvs exist).
 Records ``results/peers.json``. Wall times on a shared machine are inflated by the others'
@@ -96,6 +97,9 @@ def main() -> None:
             subprocess.run([str(py), str(ROOT / "benchmarks" / f"peer_{name}.py"), str(work)], check=True)
         bio = dict(np.load(work / "biorbd.npz"))
         osm = dict(np.load(work / "opensim.npz"))
+    # the chain once more after the peers ran: the least of both sets, so that a change of the
+    # machine's load during the run does not favour either side
+    chain = min(chain, best_of(lambda: run_ida(load_trial(path), methods=("cfp",)), 3))
 
     def agreement(Q: np.ndarray, cols: slice = slice(None), *, spherical: str = "custom",
                   rows: np.ndarray = valid) -> float:
