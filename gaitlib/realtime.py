@@ -857,9 +857,16 @@ class StreamingIDA:
         pushed frame), frame rate, subject data (height, for the rules of the marker set),
         lab axes and plates (their origins, the points the pushed moments are about).
         Only this metadata is used, none of its samples.
-    plate_of_side : dict
+    plate_of_side : dict, optional
         ``{"left": plate_index, "right": plate_index}``: the plate (position in the pushed
-        plate list) under each foot (split-belt treadmill: one belt per foot).
+        plate list) under each foot (split-belt treadmill: one belt per foot). Needed with
+        ``plate_owner="plate"``; with ``"cop"`` (default) each loaded plate is given to a foot
+        frame by frame and the map is not used (e.g. a walkway of several plates).
+
+    The support phases come from the plates: a foot is on the ground when a plate it owns is
+    loaded. The sharing is therefore right only while every foot in contact stands on a plate
+    (a treadmill with a belt per foot, or the plated part of a walkway); a foot on the floor
+    between plates counts as in the air.
     lag_frames : int
         k: frames after the output frame in the local fit; the output lags the input by
         exactly k frames.
@@ -895,17 +902,21 @@ class StreamingIDA:
         split-belt treadmill); ``"plate"``, always the foot of ``plate_of_side``.
     """
 
-    def __init__(self, subject: SubjectModel, template: Trial, *, plate_of_side: dict[str, int],
+    def __init__(self, subject: SubjectModel, template: Trial, *, plate_of_side: dict[str, int] | None = None,
                  lag_frames: int = 5, past_frames: int | None = None, order: int = 3,
                  acc_past_frames: int | None = None, acc_order: int | None = None,
                  filter_weights: np.ndarray | None = None, threshold_N: float = 20.0,
                  double_support_s: float = 0.12, gn_steps: int = 1, gn_step_tol: float = 0.05,
                  protocol: ResolvedProtocol | None = None, plate_owner: str = "cop") -> None:
-        if set(plate_of_side) != set(SIDES) or not all(0 <= i < len(template.plates) for i in plate_of_side.values()):
-            raise StreamError(f"plate_of_side must map 'left' and 'right' to plates 0…{len(template.plates) - 1} "
-                              f"of {template.path}, got {plate_of_side}")
         if plate_owner not in ("cop", "plate"):
             raise StreamError(f"plate_owner must be 'cop' or 'plate', got {plate_owner!r}")
+        if plate_of_side is None and plate_owner == "plate":
+            raise StreamError("plate_owner='plate' needs plate_of_side ({'left': plate, 'right': plate})")
+        if plate_of_side is not None and (
+                set(plate_of_side) != set(SIDES)
+                or not all(0 <= i < len(template.plates) for i in plate_of_side.values())):
+            raise StreamError(f"plate_of_side must map 'left' and 'right' to plates 0…{len(template.plates) - 1} "
+                              f"of {template.path}, got {plate_of_side}")
         if int(gn_steps) < 1:
             raise StreamError(f"gn_steps must be ≥ 1, got {gn_steps}")
         self.subject = subject
@@ -915,9 +926,9 @@ class StreamingIDA:
         self.lag_frames = int(lag_frames)
         self.past_frames = self.lag_frames if past_frames is None else int(past_frames)
         self.order = int(order)
-        self.plate_of_side = dict(plate_of_side)
+        self.plate_of_side = None if plate_of_side is None else dict(plate_of_side)
         self.plate_owner = plate_owner
-        self._side_of_plate = {i: s for s, i in self.plate_of_side.items()}
+        self._side_of_plate = {i: s for s, i in (self.plate_of_side or {}).items()}
         self.plate_origins_m = [np.asarray(p.origin_m, float) for p in template.plates]
         self._surface_dz_m = [float(p.centre_m[2] - p.origin_m[2]) for p in template.plates]
         self._plate_xy = [(float(o[0]), float(o[1])) for o in self.plate_origins_m]
@@ -1003,14 +1014,18 @@ class StreamingIDA:
     # ------------------------------------------------------------------------- building
     @classmethod
     def from_calibration(cls, trial: Trial, *, window_s: float = CALIBRATION_WINDOW_S, filter: str = "calibrated",
-                         **options) -> StreamingIDA:
+                         plate_of_side: dict[str, int] | None = None, **options) -> StreamingIDA:
         """A stream for the subject of ``trial``, calibrated on its first ``window_s`` s.
 
         The subject model is fitted (:func:`gaitlib.consistency.fit_subject_model`) on the
         markers of that window only; each plate is given to the foot whose ankle is, on
         average over the window's loaded frames, laterally nearest to the plate's centre;
         the double supports of the window (both plates above the threshold) give the first
-        prediction of their duration. Nothing after the window is used.
+        prediction of their duration. Nothing after the window is used. ``plate_of_side``
+        given is taken as it is; when the feet do not each have a plate of their own (both
+        nearest to the same one: a walkway), the stream runs without the map if its
+        ``plate_owner`` is ``"cop"`` (the default) and the double-support prior keeps its
+        default.
 
         ``filter`` chooses the stream's filter of z: ``"calibrated"`` (default) fits one
         lagged filter per coordinate to the offline smoothing of the same window
@@ -1029,7 +1044,8 @@ class StreamingIDA:
             raise StreamError(f"{trial.path}: calibration window of {window_s} s ({n} frames) does not fit "
                               f"the trial's {trial.n_frames} frames (need ≥ 20)")
         if len(trial.plates) < 2:
-            raise StreamError(f"{trial.path}: streaming CFP needs one force plate per foot, found {len(trial.plates)}")
+            raise StreamError(f"{trial.path}: streaming CFP needs at least two force plates (one under each foot "
+                              f"in double support), found {len(trial.plates)}")
         window = replace(trial, markers_m=trial.markers_m[:n], plates=(), events=())
         targets, centres = joint_targets(window)
         subject = fit_subject_model(window, targets, centres)
@@ -1037,20 +1053,24 @@ class StreamingIDA:
         ankle_y = {s: frame_positions(subject.model, cons.q, ANKLE_FRAME[s])[:, 1] for s in SIDES}
         low = trial.plates_at_marker_rate()
         thr = options.get("threshold_N", 20.0)
-        plate_of_side = {}
-        for side in SIDES:
-            dist = []
-            for p in low:
-                loaded = p.force_N[:n, 2] > thr
-                dist.append(np.abs(ankle_y[side][loaded] - p.centre_m[1]).mean() if loaded.any() else np.inf)
-            plate_of_side[side] = int(np.argmin(dist))
-        if len(set(plate_of_side.values())) != 2:
-            raise StreamError(f"{trial.path}: both feet were nearest to plate {plate_of_side['left']} in the "
-                              "calibration window; pass plate_of_side explicitly")
-        both = np.all([low[plate_of_side[s]].force_N[:n, 2] > thr for s in SIDES], axis=0)
-        durations = [(b - a) / rate for a, b in _runs(both) if a > 0 and b < n]
-        if durations:
-            options.setdefault("double_support_s", float(np.median(durations)))
+        if plate_of_side is None:
+            nearest = {}
+            for side in SIDES:
+                dist = []
+                for p in low:
+                    loaded = p.force_N[:n, 2] > thr
+                    dist.append(np.abs(ankle_y[side][loaded] - p.centre_m[1]).mean() if loaded.any() else np.inf)
+                nearest[side] = int(np.argmin(dist))
+            if len(set(nearest.values())) == 2:
+                plate_of_side = nearest
+            elif options.get("plate_owner", "cop") == "plate":
+                raise StreamError(f"{trial.path}: both feet were nearest to plate {nearest['left']} in the "
+                                  "calibration window; pass plate_of_side, or use plate_owner='cop'")
+        if plate_of_side is not None:
+            both = np.all([low[plate_of_side[s]].force_N[:n, 2] > thr for s in SIDES], axis=0)
+            durations = [(b - a) / rate for a, b in _runs(both) if a > 0 and b < n]
+            if durations:
+                options.setdefault("double_support_s", float(np.median(durations)))
         if filter == "calibrated" and options.get("filter_weights") is None:
             past = options.pop("past_frames", None)
             options["filter_weights"] = _calibrated_weights(
@@ -1403,7 +1423,7 @@ def add_parser(sub) -> None:
     from pathlib import Path
 
     p = sub.add_parser("stream", help="replay a trial frame by frame through the streaming IDA")
-    p.add_argument("trial", type=Path, help="C3D file with one force plate per foot")
+    p.add_argument("trial", type=Path, help="C3D file with force plates under the feet (a belt per foot, or a plated walkway)")
     p.add_argument("--window", type=float, default=CALIBRATION_WINDOW_S,
                    help=f"calibration window at the start, s (default {CALIBRATION_WINDOW_S:g})")
     p.add_argument("--filter", choices=("calibrated", "local_fit"), default="calibrated",

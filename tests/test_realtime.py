@@ -183,6 +183,34 @@ def test_calibrated_stream_follows_the_offline_chain(trial, trial_ida):
         StreamingIDA(trial_ida.subject, trial, plate_of_side=trial_ida.plate_of_side, filter_weights=np.ones((2, 9)))
 
 
+def test_stream_without_a_plate_map_gives_the_same_torques(trial, trial_ida, replay):
+    """With ``plate_owner="cop"`` (default) each loaded plate goes to a foot frame by frame,
+    so the stream needs no plate-per-foot map (a walkway): the same torques, bit for bit, as
+    with the treadmill's map; ``"plate"`` without a map is refused."""
+    stream, out = replay
+    free = StreamingIDA(trial_ida.subject, trial, lag_frames=5)
+    assert free.plate_of_side is None
+    other = free.replay(trial, n_frames=300, progress=False)
+    np.testing.assert_array_equal(other["tau"], out["tau"])
+    with pytest.raises(StreamError, match="needs plate_of_side"):
+        StreamingIDA(trial_ida.subject, trial, plate_owner="plate")
+
+
+def test_calibration_takes_a_given_plate_map_and_copes_without_one(trial):
+    """``from_calibration(plate_of_side=…)`` uses the map given; when both feet are nearest to
+    the same plate (two identical plates here) the stream is built without a map in ``"cop"``
+    mode, and refused in ``"plate"`` mode with what to do."""
+    from dataclasses import replace
+
+    given = StreamingIDA.from_calibration(trial, plate_of_side={"left": 1, "right": 0}, filter="local_fit")
+    assert given.plate_of_side == {"left": 1, "right": 0}
+    same = replace(trial, plates=(trial.plates[0], trial.plates[0]))
+    free = StreamingIDA.from_calibration(same, filter="local_fit")
+    assert free.plate_of_side is None
+    with pytest.raises(StreamError, match="pass plate_of_side, or use plate_owner='cop'"):
+        StreamingIDA.from_calibration(same, filter="local_fit", plate_owner="plate")
+
+
 def test_stream_rejects_bad_frames(trial, trial_ida):
     stream = StreamingIDA(trial_ida.subject, trial, plate_of_side=trial_ida.plate_of_side)
     with pytest.raises(StreamError, match=r"markers must be \(\d+, 3\)"):
