@@ -88,3 +88,20 @@ def test_stride_csv_reproduced_and_physical(trial_ida, tmp_path):
                         for k in range(1, 11)])
         assert np.isfinite(knee).all() and 45.0 < knee[:, 60:85].max(axis=1).mean() < 80.0
         assert 25.0 < np.ptp(hip.mean(axis=0)) < 60.0
+
+
+def test_streaming_accuracy_reproduced(trial, trial_ida, committed):
+    """The chapter's worst streamed component (% of range, against the offline CFP torques)
+    for the calibrated filter and the local fit: reproduced by the library, and the same as
+    the benchmark's (the replay is deterministic; a stale benchmark file fails here)."""
+    from gaitlib.realtime import StreamingIDA, accuracy_against_offline
+
+    for key, filt in (("calibrated", "calibrated"), ("local_fit", "local_fit")):
+        out = StreamingIDA.from_calibration(trial, filter=filt).replay(trial, progress=False)
+        worst = rounded(max(accuracy_against_offline(out, trial_ida.torques["cfp"], trial_ida.model).values()))
+        assert committed["streaming_torque_rmse_pct_of_range_max"][key] == pytest.approx(worst, rel=1e-8)
+    bench = read_results("benchmarks_realtime")
+    assert committed["streaming_torque_rmse_pct_of_range_max"]["calibrated"] == pytest.approx(
+        bench["torque_rmse_pct_of_range_max"], rel=1e-8)
+    assert committed["streaming_torque_rmse_pct_of_range_max"]["local_fit"] == pytest.approx(
+        bench["local_fit"]["torque_rmse_pct_of_range_max"], rel=1e-8)

@@ -29,6 +29,7 @@ from gaitlib.plotting.ida import (
     speed_and_peers,
     ssa_filtering,
     ssa_spectra,
+    streaming_vs_offline,
     stride_moments_vs_pig,
     total_wrench_comparison,
 )

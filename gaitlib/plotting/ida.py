@@ -11,7 +11,7 @@ from matplotlib.figure import Figure
 from gaitlib.plotting.style import COLORS
 from gaitlib.signal import SSAResult
 
-__all__ = ["joint_moments_per_stride", "sharing_double_support", "speed_and_peers", "ssa_filtering", "ssa_spectra",
+__all__ = ["joint_moments_per_stride", "sharing_double_support", "speed_and_peers", "ssa_filtering", "streaming_vs_offline", "ssa_spectra",
            "segment_lengths_before_after", "stride_moments_vs_pig", "total_wrench_comparison"]
 
 _COMP = ("Fx (N)", "Fy (N)", "Fz (N)", "Mx (N·m)", "My (N·m)", "Mz (N·m)")
@@ -281,6 +281,34 @@ def speed_and_peers(peers: dict, realtime: dict) -> Figure:
     ax.legend(fontsize=8)
     for a in axes:
         a.grid(alpha=0.3, axis="x" if a is axes[0] else "y")
+    fig.tight_layout()
+    plt.close(fig)
+    return fig
+
+
+def streaming_vs_offline(t_s: np.ndarray, offline_Nm: np.ndarray, streams: dict[str, dict], model, phases, *,
+                         joints: tuple[str, ...], t_range_s: tuple[float, float]) -> Figure:
+    """Joint torques of streams (``{label: StreamingIDA.replay output}``) against the offline
+    chain's (``offline_Nm`` (n, nv) on ``t_s``) for the x and y components of ``joints``
+    (child axes: x the frontal-plane, y the sagittal moment), over ``t_range_s``; double
+    supports shaded."""
+    sel = (t_s >= t_range_s[0]) & (t_s <= t_range_s[1])
+    fig, axes = plt.subplots(len(joints), 2, figsize=(12, 2.8 * len(joints)), sharex=True, squeeze=False)
+    styles = [dict(color=COLORS["ours"], lw=1.1), dict(color="0.45", lw=1.0, ls="--")]
+    for r, joint in enumerate(joints):
+        iv = model.joints[model.getJointId(joint)].idx_v
+        for k, (ax, plane) in enumerate(zip(axes[r], ("x, frontal plane", "y, sagittal plane"))):
+            _shade_double(ax, phases, *t_range_s)
+            ax.plot(t_s[sel], offline_Nm[sel, iv + k], color="k", lw=1.6, label="offline chain (SSA + splines)")
+            for (label, out), style in zip(streams.items(), styles):
+                ts = out["t_s"]
+                m = (ts >= t_range_s[0]) & (ts <= t_range_s[1])
+                ax.plot(ts[m], out["tau"][m, iv + k], label=label, **style)
+            ax.set_ylabel(f"{joint.replace('_', ' ')} {plane} (N·m)", fontsize=8)
+            ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)")
+    axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
     plt.close(fig)
     return fig
