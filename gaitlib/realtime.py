@@ -1042,7 +1042,8 @@ class StreamingIDA:
         n = int(round(window_s * rate))
         if n < 20 or n > trial.n_frames:
             raise StreamError(f"{trial.path}: calibration window of {window_s} s ({n} frames) does not fit "
-                              f"the trial's {trial.n_frames} frames (need ≥ 20)")
+                              f"the trial's {trial.n_frames} frames (need ≥ 20); choose another window "
+                              "(window_s, gaitlib stream --window)")
         if len(trial.plates) < 2:
             raise StreamError(f"{trial.path}: streaming CFP needs at least two force plates (one under each foot "
                               f"in double support), found {len(trial.plates)}")
