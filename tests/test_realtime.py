@@ -179,6 +179,8 @@ def test_calibrated_stream_follows_the_offline_chain(trial, trial_ida):
     assert max(acc_sg.values()) > 2 * max(acc.values())
     with pytest.raises(StreamError, match="filter must be"):
         StreamingIDA.from_calibration(trial, filter="butterworth")
+    with pytest.raises(StreamError, match=r"window of 20.0 s \(2000 frames\) does not fit .* choose another window"):
+        StreamingIDA.from_calibration(trial, window_s=20.0)
     with pytest.raises(StreamError, match="filter_weights must be"):
         StreamingIDA(trial_ida.subject, trial, plate_of_side=trial_ida.plate_of_side, filter_weights=np.ones((2, 9)))
 
