@@ -848,6 +848,11 @@ def _calibrated_weights(window: Trial, subject: SubjectModel, smoothed, *, lag_f
 class StreamingIDA:
     """Joint torques frame by frame, ``lag_frames`` frames behind the newest frame.
 
+    The support phases come from the plates: a foot is on the ground when a plate it owns is
+    loaded. The sharing is therefore right only while every foot in contact stands on a plate
+    (a treadmill with a belt per foot, or the plated part of a walkway); a foot on the floor
+    between plates counts as in the air.
+
     Parameters
     ----------
     subject : SubjectModel
@@ -862,11 +867,6 @@ class StreamingIDA:
         plate list) under each foot (split-belt treadmill: one belt per foot). Needed with
         ``plate_owner="plate"``; with ``"cop"`` (default) each loaded plate is given to a foot
         frame by frame and the map is not used (e.g. a walkway of several plates).
-
-    The support phases come from the plates: a foot is on the ground when a plate it owns is
-    loaded. The sharing is therefore right only while every foot in contact stands on a plate
-    (a treadmill with a belt per foot, or the plated part of a walkway); a foot on the floor
-    between plates counts as in the air.
     lag_frames : int
         k: frames after the output frame in the local fit; the output lags the input by
         exactly k frames.

@@ -21,6 +21,7 @@ Reinsch CH (1967). Smoothing by spline functions. Numer Math 10:177–183.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 from scipy.interpolate import BSpline, splrep
@@ -40,7 +41,7 @@ __all__ = [
 
 #: SSA options of the thesis (Section 4.3.1): window L = 10, the two leading components, three
 #: passes in sequence; used on the markers and again on the independent coordinates (4.3.2).
-THESIS_SSA = {"window": 10, "n_components": 2, "passes": 3}
+THESIS_SSA = MappingProxyType({"window": 10, "n_components": 2, "passes": 3})
 
 
 def lowpass(x: np.ndarray, cutoff_hz: float, rate_hz: float, *, order: int = 4) -> np.ndarray:
