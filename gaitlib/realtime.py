@@ -984,13 +984,27 @@ class StreamingIDA:
     def _foot_segment(model: pin.Model, side: str) -> tuple[int, int]:
         """Frames whose horizontal segment stands for the foot when plates are given to feet:
         heel and toe points (``E_heel_<s>``, ``E_toe_<s>``, the trial template), else the
-        ankle and forefoot joint centres (``J_ankle_<s>``, ``J_forefoot_<s>``, measured models)."""
+        ankle and forefoot joint centres (``J_ankle_<s>``, ``J_forefoot_<s>``, measured models),
+        else, for any model with the foot joint :data:`gaitlib.dynamics.FOOT_JOINT` (e.g. a
+        hindfoot + forefoot), that joint's frame and the operational frame of its subtree
+        farthest from it in the reference posture (the toe end)."""
         for names in ((f"E_heel_{side[0]}", f"E_toe_{side[0]}"), (ANKLE_FRAME[side], f"J_forefoot_{side[0]}")):
             ids = tuple(model.getFrameId(n) for n in names)
             if max(ids) < model.nframes:
                 return ids
-        raise StreamError(f"model {model.name!r} has neither heel and toe nor ankle and forefoot frames "
-                          f"for the {side} foot")
+        jid = model.getJointId(FOOT_JOINT[side])
+        if jid >= model.njoints:
+            raise StreamError(f"model {model.name!r} has no foot joint {FOOT_JOINT[side]!r} for the {side} foot")
+        subtree = set(model.subtrees[jid])
+        data = model.createData()
+        pin.framesForwardKinematics(model, data, pin.neutral(model))
+        ankle = data.oMi[jid].translation
+        ops = [f for f in range(model.nframes) if model.frames[f].type == pin.FrameType.OP_FRAME
+               and model.frames[f].parentJoint in subtree]
+        if not ops:
+            raise StreamError(f"model {model.name!r} has no points on its {side} foot to place the plates by")
+        toe = max(ops, key=lambda f: float(np.linalg.norm(data.oMf[f].translation - ankle)))
+        return model.getFrameId(model.names[jid], pin.FrameType.JOINT), toe
 
     @property
     def lag_s(self) -> float:

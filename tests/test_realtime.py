@@ -391,3 +391,45 @@ def test_stream_recovers_the_torques_of_a_synthetic_walk(tmp_path, trial):
         peak = np.abs(syn.torques_Nm[:, iv:iv + 3]).max()
         worst[syn.model.names[j]] = float(np.abs(tau[ok, iv:iv + 3] - truth[ok, iv:iv + 3]).max() / peak)
     assert max(worst.values()) < 0.02, worst
+
+
+@pytest.mark.filterwarnings("ignore:.*centre of pressure is up to")  # the synthetic plates' split G̃
+def test_calibrated_stream_recovers_a_full_body_plug_in_gait_walk(tmp_path, fullbody_trial):
+    """Known answer on another protocol and model: a Plug-in-Gait full-body synthetic walk
+    (18 segments, 57 DOF, two-segment feet; 1 mm marker noise, seeded) streamed by
+    :meth:`StreamingIDA.from_calibration` (subject model, plate map and filter from its first
+    3 s; each plate carries its own foot: the synthetic plates carry the split G̃). Joint-torque
+    RMSE against the truth, % of each joint's peak: the legs within 3 % (measured 1.7–1.9 %;
+    the offline chain 0.6–0.9 %), every joint within 15 % (the wrists, whose torques are
+    tiny: 10 %), and the calibrated filter beats the local cubic fit at every joint (measured
+    by about 2×)."""
+    from gaitlib.protocol import load_protocol
+    from gaitlib.synthetic import make_synthetic_trial
+
+    label_of = load_protocol("pig_full").resolve(fullbody_trial.labels).label_of
+    template = {lab: fullbody_trial.marker(lab)[100] for lab in label_of.values()}
+    proc = {k: v for k, v in fullbody_trial.subject.processing.items() if k not in ("Bodymass", "Height")}
+    syn = make_synthetic_trial(tmp_path / "pig.c3d", "pig_full", template, mass_kg=85.8, height_m=1.735,
+                               processing=proc, duration_s=4.5, speed_m_s=0.7, origin_depth_m=0.04, noise_m=0.001,
+                               seed=3)
+    walk = load_trial(syn.path)
+
+    def rmse_pct_of_peak(filt: str) -> dict[str, float]:
+        stream = StreamingIDA.from_calibration(walk, window_s=3.0, filter=filt, plate_owner="plate")
+        out = stream.replay(walk, progress=False)
+        tau, truth = out["tau"], syn.torques_Nm[out["frame"]]
+        ok = np.isfinite(tau).all(axis=1)
+        assert ok.mean() > 0.95
+        res = {}
+        for j in range(2, syn.model.njoints):
+            iv = syn.model.joints[j].idx_v
+            peak = np.abs(syn.torques_Nm[:, iv:iv + 3]).max()
+            res[syn.model.names[j]] = 100.0 * float(np.sqrt(np.mean((tau[ok, iv:iv + 3] - truth[ok, iv:iv + 3]) ** 2)) / peak)
+        return res
+
+    cal, sg = rmse_pct_of_peak("calibrated"), rmse_pct_of_peak("local_fit")
+    assert len(cal) == 17
+    legs = {k: v for k, v in cal.items() if k.split("_")[0] in ("hip", "knee", "ankle")}
+    assert len(legs) == 6 and max(legs.values()) < 3.0, cal
+    assert max(cal.values()) < 15.0, cal
+    assert all(cal[k] < sg[k] for k in cal), (cal, sg)
