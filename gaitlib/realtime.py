@@ -829,10 +829,17 @@ def _calibrated_weights(window: Trial, subject: SubjectModel, smoothed, *, lag_f
 
     model = subject.model
     raw_targets, _ = joint_targets(window, filter="none")
-    z_raw = independent_coordinates(model, solve_consistency(model, raw_targets, subject.targets).q)
+    raw = solve_consistency(model, raw_targets, subject.targets)
+    z_raw = independent_coordinates(model, raw.q)
     z_ref = independent_coordinates(model, smoothed.q)
     # both histories are unwrapped from their own first frame: align the branches
     z_raw[:, 3:] += 2.0 * np.pi * np.round(np.nanmean(z_ref[:, 3:] - z_raw[:, 3:], axis=0) / (2.0 * np.pi))
+    # frames whose pose is held, not measured (a marker missing), teach the filter nothing
+    missing = np.zeros(len(z_raw), dtype=bool)
+    for t in subject.targets:
+        source = raw_targets.points if t.kind == "point" else raw_targets.axes
+        missing |= ~np.isfinite(source[t.source]).reshape(len(z_raw), -1).all(axis=1)
+    z_raw[missing | raw.undetermined_frames] = np.nan
     t = window.time_s
     ok = np.isfinite(z_ref).all(axis=1)
     if not ok.all():

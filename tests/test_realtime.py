@@ -85,6 +85,24 @@ def test_calibrated_filter_recovers_a_known_filter():
     assert rel.max() < 1e-4, rel  # measured ≤ 2.4e-5: the 1e-9 ridge on nearly collinear windows
 
 
+def test_calibrated_filter_skips_windows_with_missing_samples():
+    """Frames without a measurement (NaN, e.g. a marker gap) leave out every window that
+    contains them; the rest still recover the known filter."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    dt, lag, past = 0.01, 5, 20
+    z = _smooth_noisy_series(400, 1, dt)
+    truth = savitzky_golay_coefficients(lag, 3, dt, past_frames=past)
+    ref = [np.full_like(z, np.nan) for _ in range(3)]
+    for d in range(3):
+        ref[d][past:len(z) - lag, 0] = sliding_window_view(z[:, 0], past + 1 + lag) @ truth[d]
+    gappy = z.copy()
+    gappy[150:170] = 7.0  # wrong samples …
+    gappy[150:170] = np.nan  # … that are not measured
+    w = calibrated_filter_weights(gappy, ref, dt, lag_frames=lag, past_frames=past)[0]
+    assert np.abs(w - truth).max() < 1e-4 * np.abs(truth).max()
+
+
 def test_calibrated_filter_is_exact_on_polynomials_and_smooths():
     """Fitted to a zero-phase smoother of noisy data (a centred 41-frame quadratic fit), the
     weights still reproduce a ramp's value, a quadratic's ẋ and a cubic's ẍ exactly (the
