@@ -46,13 +46,14 @@ notebooks: $(STAMP) data
 
 # gaitlib side by side with OpenSim 4.6 and biorbd 1.12.4 (not part of `make test`): each peer
 # in its own venv from peers/*.txt (OpenSim cannot share a process with casadi).
+# Another trial: make peers PEERS_ARGS="--trial my.c3d --out my_peers.json"
 PEERS_DIR := .peers
 peers: $(STAMP) data
 	@for peer in opensim biorbd; do \
 	  test -x $(PEERS_DIR)/$$peer/bin/python || $(PYTHON) -m venv $(PEERS_DIR)/$$peer || exit 1; \
 	  $(PEERS_DIR)/$$peer/bin/python -m pip install --quiet -r peers/$$peer.txt || exit 1; \
 	done
-	$(PY) benchmarks/peers.py
+	$(PY) benchmarks/peers.py $(PEERS_ARGS)
 
 clean:
 	rm -rf $(VENV) $(PEERS_DIR) book/_build $(MATHJAX_DIR) .pytest_cache

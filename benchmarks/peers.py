@@ -28,7 +28,9 @@ Same frames, same model (exported by :mod:`gaitlib.export`), same foot wrenches 
   ``.trc`` + its ID tool (each the least of three runs).
 
 Run: ``make peers`` (or ``.venv/bin/python benchmarks/peers.py`` once the peer venvs exist).
-Records ``results/peers.json``. Wall times on a shared machine are inflated by the others'
+Records ``results/peers.json``. On your own trial: ``make peers PEERS_ARGS="--trial my.c3d
+--out my_peers.json"`` (any protocol; the trial needs plates under the feet for the CFP
+wrenches). Wall times on a shared machine are inflated by the others'
 load; the ratios are from one run.
 """
 
@@ -55,11 +57,19 @@ ROOT = Path(__file__).resolve().parents[1]
 PEERS = {"biorbd": ROOT / ".peers" / "biorbd" / "bin" / "python", "opensim": ROOT / ".peers" / "opensim" / "bin" / "python"}
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trial", type=Path, help="C3D file (default: the project's trial; then results/peers.json)")
+    ap.add_argument("--keep", type=Path, help="folder to keep the exported and exchanged files in")
+    ap.add_argument("--out", type=Path, help="JSON file for the numbers (default: results/peers.json for the "
+                                             "project's trial, none for another one)")
+    args = ap.parse_args(argv)
     for name, py in PEERS.items():
         if not py.exists():
             sys.exit(f"benchmarks/peers.py: no {name} venv at {py.parent.parent}; run `make peers`")
-    path = trial_path()
+    path = trial_path() if args.trial is None else args.trial
     trial = load_trial(path)
     res = run_ida(trial, methods=("cfp",))
     model, motion, feet = res.model, res.motion, res.sharing["cfp"].feet
@@ -76,7 +86,7 @@ def main() -> None:
     # joint_torques with its defaults alone (closed form, recomputing that RNEA)
     step_cf = best_of(lambda: (inverse_dynamics(model, motion), joint_torques(model, motion, feet)), 5)
     chain = best_of(lambda: run_ida(load_trial(path), methods=("cfp",)), 3)
-    keep = sys.argv[1] if len(sys.argv) > 1 else None  # optional: a folder to keep the exchanged files in
+    keep = args.keep  # optional: a folder to keep the exchanged files in
     with tempfile.TemporaryDirectory(prefix="gaitlib_peers_") as tmp:
         work = Path(keep or tmp)
         work.mkdir(parents=True, exist_ok=True)
@@ -151,7 +161,17 @@ def main() -> None:
                           "chain_vs_opensim_ik_id": numbers["chain_seconds"]["opensim_ik_id"] / chain}
     for k, v in numbers.items():
         print(f"{k}: {v}")
-    write_results("peers", numbers)
+    agree = numbers["agreement_max_Nm"]
+    print(f"{path}: {n} frames ({numbers['n_frames_compared']} with CFP feet); joint moments vs biorbd "
+          f"{agree['biorbd']:.1e} N·m, vs OpenSim's solver {agree['opensim']:.1e} N·m (target ≤ 1e-6); "
+          f"IDA + moments {numbers['speedup']['ida_vs_biorbd']:.1f}× faster than biorbd; whole chain "
+          f"{chain:.2f} s, {numbers['speedup']['chain_vs_opensim_ik_id']:.1f}× faster than OpenSim IK + ID")
+    if args.out is not None:
+        import json
+
+        Path(args.out).write_text(json.dumps(numbers, indent=2, sort_keys=True) + "\n")
+    elif args.trial is None:
+        write_results("peers", numbers)
 
 
 if __name__ == "__main__":
