@@ -46,14 +46,13 @@ WINDOW_S = 3.0
 
 
 def _accuracy(out, offline, stream, window_s: float) -> dict:
-    """Worst-component and per-component RMSE (% of range) of a replay against the SSA chain
-    and the same-filter chain, over all frames and after the calibration window."""
+    """Per-component RMSE (% of range) of a replay against the SSA chain, over all frames and
+    after the calibration window, and against the same-filter chain."""
     after = out["t_s"] >= offline.trial.time_s[0] + window_s
-    ssa = accuracy_against_offline(out, offline.torques["cfp"], offline.model)
     held = accuracy_against_offline({k: v[after] for k, v in out.items()}, offline.torques["cfp"], offline.model)
     ref = offline_local_fit_torques(offline, stream.weights, stream.lag_frames)
-    same = accuracy_against_offline(out, ref, offline.model)
-    return {"ssa": ssa, "after_window": held, "same_filter": same}
+    return {"ssa": accuracy_against_offline(out, offline.torques["cfp"], offline.model), "after_window": held,
+            "same_filter": accuracy_against_offline(out, ref, offline.model)}
 
 
 def main() -> None:
@@ -121,7 +120,8 @@ def main() -> None:
         row = {}
         for filt in ("calibrated", "local_fit"):
             other = StreamingIDA.from_calibration(trial, window_s=WINDOW_S, lag_frames=lag, filter=filt)
-            row[filt] = max(_accuracy(other.replay(trial, progress=False), offline, other, WINDOW_S)["ssa"].values())
+            out_lag = other.replay(trial, progress=False)  # against the SSA chain only (no same-filter solve)
+            row[filt] = max(accuracy_against_offline(out_lag, offline.torques["cfp"], offline.model).values())
         scan[f"{1000.0 * other.lag_s:.0f}"] = row
         print(f"lag {1000.0 * other.lag_s:.0f} ms: torque RMSE max {row['calibrated']:.2f} % (calibrated), "
               f"{row['local_fit']:.2f} % (local fit)")

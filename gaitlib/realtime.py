@@ -1072,10 +1072,10 @@ class StreamingIDA:
         targets, centres = joint_targets(window)
         subject = fit_subject_model(window, targets, centres)
         cons = solve_consistency(subject.model, targets, subject.targets)
-        ankle_y = {s: frame_positions(subject.model, cons.q, ANKLE_FRAME[s])[:, 1] for s in SIDES}
         low = trial.plates_at_marker_rate()
         thr = options.get("threshold_N", 20.0)
         if plate_of_side is None:
+            ankle_y = {s: frame_positions(subject.model, cons.q, ANKLE_FRAME[s])[:, 1] for s in SIDES}
             nearest = {}
             for side in SIDES:
                 dist = []
