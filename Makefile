@@ -21,16 +21,16 @@ $(STAMP): environment.txt pyproject.toml
 venv: $(STAMP)
 
 data: $(STAMP)
-	$(PY) -m gaitlib.data
+	$(PY) -m gaitlib.io.data
 
 mathjax: $(STAMP)
-	$(PY) -m gaitlib.bookassets $(MATHJAX_DIR)
+	$(PY) -m gaitlib.book.assets $(MATHJAX_DIR)
 
 book: $(STAMP) data mathjax
 	@start=$$(date +%s); \
 	$(VENV)/bin/jupyter-book build . --config book/_config.yml --toc book/_toc.yml --path-output book --all -W -n --keep-going || exit 1; \
-	$(PY) -m gaitlib.bookassets --check book/_build/html || exit 1; \
-	$(PY) -m gaitlib.bookassets --check-math book/_build/html || exit 1; \
+	$(PY) -m gaitlib.book.assets --check book/_build/html || exit 1; \
+	$(PY) -m gaitlib.book.assets --check-math book/_build/html || exit 1; \
 	echo "make book: done in $$(( $$(date +%s) - start )) s; open book/_build/html/index.html"
 
 test: $(STAMP) data
@@ -42,7 +42,7 @@ test: $(STAMP) data
 # Re-execute every chapter in place and keep its text outputs as the nbval reference
 # (image outputs are stripped; the book regenerates figures).
 notebooks: $(STAMP) data
-	$(PY) -m gaitlib.bookassets --refresh-notebooks $(NOTEBOOKS)
+	$(PY) -m gaitlib.book.assets --refresh-notebooks $(NOTEBOOKS)
 
 # gaitlib side by side with OpenSim 4.6 and biorbd 1.12.4 (not part of `make test`): each peer
 # in its own venv from peers/*.txt (OpenSim cannot share a process with casadi).

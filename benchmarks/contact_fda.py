@@ -5,8 +5,8 @@ ankle wrench and kept on the captured motion by the EKF; CMA-ES (pycma, seeded) 
 normal-model parameters of its four spheres and z′ from the IDA-approach optimum, objective
 h = (0,0,1,1,1,0) NRMSE between plate and contact wrench at the ankle (Eq. 6.15–6.16); candidates of
 a generation are spread over a ProcessPoolExecutor. Each simulation is one call of the compiled
-CasADi EKF step's mapaccum (gaitlib.foot_casadi via gaitlib.foot_contact.simulate_ekf_compiled,
-tens of ms); the reference gaitlib.foot_contact.simulate_ekf (Pinocchio ABA + finite-difference F
+CasADi EKF step's mapaccum (gaitlib.contact.foot_casadi via gaitlib.contact.foot_contact.simulate_ekf_compiled,
+tens of ms); the reference gaitlib.contact.foot_contact.simulate_ekf (Pinocchio ABA + finite-difference F
 in Python, seconds) is timed in the same run for the ratio and compared for agreement.
 
 Timed as a user runs it, in this order: setup (trial → IDA → contact kinematics → stance), code
@@ -37,13 +37,13 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from gaitlib import contact as C  # noqa: E402
-from gaitlib import foot_casadi as FK  # noqa: E402
-from gaitlib import foot_contact as FC  # noqa: E402
-from gaitlib.data import trial_path  # noqa: E402
-from gaitlib.io import load_trial  # noqa: E402
-from gaitlib.pipeline import run_ida  # noqa: E402
-from gaitlib.results import read_results, write_results  # noqa: E402
+from gaitlib.contact import spheres as C
+from gaitlib.contact import foot_casadi as FK
+from gaitlib.contact import foot_contact as FC
+from gaitlib.io.data import trial_path
+from gaitlib.io.trial import load_trial
+from gaitlib.kinetics.pipeline import run_ida
+from gaitlib.book.results import read_results, write_results
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -162,7 +162,7 @@ def main(workers: int = 2, evals: int = 10000, side: str = "right") -> None:
         "identification_parts_s": {"setup (trial, IDA, contact kinematics, stance)": setup_s,
                                    "code generation + gcc (EKF step)": compile_s,
                                    "CMA-ES incl. pool start-up": fit_wall_s},
-        "compile_s": compile_s, "simulation": "compiled CasADi EKF step (gaitlib.foot_casadi), mapaccum",
+        "compile_s": compile_s, "simulation": "compiled CasADi EKF step (gaitlib.contact.foot_casadi), mapaccum",
         "one_simulation_s": one_s, "steps": n_steps, "seconds_per_step": one_s / n_steps,
         "reference_one_simulation_s": ref_s, "speedup_vs_reference": ref_s / one_s,
         "reference_agreement_max_abs": agreement,

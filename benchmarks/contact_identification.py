@@ -24,11 +24,11 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 
-from gaitlib import contact as C  # noqa: E402
-from gaitlib.data import trial_path  # noqa: E402
-from gaitlib.io import load_trial  # noqa: E402
-from gaitlib.pipeline import run_ida  # noqa: E402
-from gaitlib.results import write_results  # noqa: E402
+from gaitlib.contact import spheres as C
+from gaitlib.io.data import trial_path
+from gaitlib.io.trial import load_trial
+from gaitlib.kinetics.pipeline import run_ida
+from gaitlib.book.results import write_results
 
 
 def _steps(tc, evals: int) -> list:
@@ -44,7 +44,7 @@ def _steps(tc, evals: int) -> list:
 def only(name: str, workers: int = 2, evals: int = 12000) -> None:
     """Re-run one entry (a study, or ``speed`` e.g. when the shared machine is quieter) and
     keep the other stored results."""
-    from gaitlib.results import read_results
+    from gaitlib.book.results import read_results
 
     tc = C.prepare_trial(run_ida(load_trial(trial_path())))
     out = read_results("benchmarks_contact", **_directory())
@@ -89,7 +89,7 @@ def main(workers: int = 2, evals: int = 12000) -> None:
     out["total_seconds"] = time.perf_counter() - t_all
     # keys written by other benchmarks into the same file (benchmarks/contact_fda.py: "fda")
     # are kept; they must be re-run when the IDA-approach optimum they start from changes
-    from gaitlib.results import read_results
+    from gaitlib.book.results import read_results
     try:
         previous = read_results("benchmarks_contact", **_directory())
     except FileNotFoundError:

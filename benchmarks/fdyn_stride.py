@@ -9,7 +9,7 @@ actuators) tracking a slow sway of the reference posture, plus smooth synthetic 
 * explicit RK4 on the manifold (h = 1 ms; beyond its stability limit here: the contact
   damping on a 0.76 kg foot gives an eigenvalue ≈ −5000 s⁻¹, so it is reported as diverged),
 * ``scipy.integrate.solve_ivp`` RK45 and Radau (rtol 1e-6, atol 1e-8, analytic Jacobian
-  for Radau) through :func:`gaitlib.fdyn.solve_ivp_manifold`.
+  for Radau) through :func:`gaitlib.simulation.fdyn.solve_ivp_manifold`.
 
 Times are printed as ratios to the trapezoidal run and to a bare loop of the same number of
 ``pin.computeRNEADerivatives`` calls (the C++ work the trapezoidal rule cannot avoid), so they
@@ -25,9 +25,9 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from gaitlib import fdyn
-from gaitlib.anthropometry import bsp_trial, trial_geometry
-from gaitlib.model import build_trial_model, reference_configuration
+from gaitlib.simulation import fdyn
+from gaitlib.body.anthropometry import bsp_trial, trial_geometry
+from gaitlib.body.model import build_trial_model, reference_configuration
 
 STRIDE_S = 1.13
 DT_S = 1e-3

@@ -19,12 +19,12 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from gaitlib import fdyn
-from gaitlib import simulation as sim
-from gaitlib.data import trial_path
-from gaitlib.io import load_trial
-from gaitlib.pipeline import run_ida
-from gaitlib.results import write_results
+from gaitlib.simulation import fdyn
+from gaitlib.simulation import tracking as sim
+from gaitlib.io.data import trial_path
+from gaitlib.io.trial import load_trial
+from gaitlib.kinetics.pipeline import run_ida
+from gaitlib.book.results import write_results
 
 
 def main() -> None:

@@ -31,13 +31,14 @@ import time
 from collections import defaultdict
 from collections.abc import Iterator
 
-from gaitlib import pipeline
-from gaitlib.consistency import solve_consistency
-from gaitlib.data import trial_path
-from gaitlib.io import load_trial
-from gaitlib.results import RESULTS_DIR, read_results, write_results
+from gaitlib.studies import ida_speed as pipeline_ida_speed
+from gaitlib.kinetics import pipeline
+from gaitlib.motion.consistency import solve_consistency
+from gaitlib.io.data import trial_path
+from gaitlib.io.trial import load_trial
+from gaitlib.book.results import RESULTS_DIR, read_results, write_results
 
-#: The functions :func:`gaitlib.pipeline.run_ida` calls, timed one by one for the profile.
+#: The functions :func:`gaitlib.kinetics.pipeline.run_ida` calls, timed one by one for the profile.
 STAGES = ("joint_targets", "fit_subject_model", "solve_consistency", "independent_coordinates", "ssa_filter",
           "fit_spline", "state_from_independent", "inverse_dynamics", "refine_events_with_plates",
           "share_trial", "joint_torques", "plate_wrench")
@@ -87,7 +88,7 @@ def cli_ida(path, out_dir) -> None:
     """``gaitlib ida TRIAL.c3d --out DIR --force`` in this process, console output dropped."""
     import io
 
-    from gaitlib.cli import main as cli_main
+    from gaitlib.apps.cli import main as cli_main
 
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         if cli_main(["ida", str(path), "--out", str(out_dir), "--force"]) != 0:
@@ -108,8 +109,8 @@ def main(argv: list[str] | None = None) -> None:
     load_s = best_of(lambda: load_trial(path), args.repeats)
     trial = load_trial(path)
     res = pipeline.run_ida(trial)
-    speed = pipeline.ida_speed_ratio(res, repeats=5, method="cfp")
-    speed_cpu = pipeline.ida_speed_ratio(res, repeats=5, method="cfp", clock=time.process_time)
+    speed = pipeline_ida_speed.ida_speed_ratio(res, repeats=5, method="cfp")
+    speed_cpu = pipeline_ida_speed.ida_speed_ratio(res, repeats=5, method="cfp", clock=time.process_time)
     whole_cpu = best_of(lambda: pipeline.run_ida(load_trial(path)), args.repeats, clock=time.process_time)
     whole_cfp_cpu = best_of(lambda: pipeline.run_ida(load_trial(path), methods=("cfp",)), args.repeats,
                             clock=time.process_time)

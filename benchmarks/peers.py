@@ -2,11 +2,11 @@
 (``make peers``: each peer in its own venv from ``peers/*.txt``; OpenSim cannot share a
 process with casadi, so each peer runs in a subprocess of its own venv).
 
-Same frames, same model (exported by :mod:`gaitlib.export`), same foot wrenches (CFP):
+Same frames, same model (exported by :mod:`gaitlib.apps.export`), same foot wrenches (CFP):
 
 * agreement of the joint moments: the peers' generalised forces converted back to net
-  joint moments (:func:`gaitlib.export.moments_from_generalised_forces`) against
-  :func:`gaitlib.dynamics.joint_torques` (target ≤ 1e-6 N·m on identical inputs: OpenSim's
+  joint moments (:func:`gaitlib.apps.export.moments_from_generalised_forces`) against
+  :func:`gaitlib.kinetics.inverse_dynamics.joint_torques` (target ≤ 1e-6 N·m on identical inputs: OpenSim's
   ``InverseDynamicsSolver``, biorbd's ``InverseDynamics``); OpenSim's ID tool, which takes
   its own spline derivatives of the coordinates, is reported apart;
 * OpenSim with BallJoints (``write_osim(..., spherical="ball")``, root unchanged), same
@@ -15,7 +15,7 @@ Same frames, same model (exported by :mod:`gaitlib.export`), same foot wrenches 
   spline derivative of each coordinate, but a Ball mobiliser's u is the angular velocity in
   the parent frame and its generalised forces the moment in that frame (converted with
   ``spherical="ball"``). Checks: the solver on the BallJoint model with the right u
-  (:func:`gaitlib.export.ball_speeds_from_motion`) must agree with us to round-off
+  (:func:`gaitlib.apps.export.ball_speeds_from_motion`) must agree with us to round-off
   (``opensim_balljoint_solver``); fed u = θ̇ as the tool does, it reproduces the tool's error
   (``opensim_balljoint_solver_qdot_as_u``; ``id_tool_vs_solver_qdot_as_u_interior_max_Nm``
   is what is left, the splines); every body's pose with the same coordinates in both models
@@ -46,12 +46,12 @@ import pinocchio as pin
 
 from ida_speed import best_of  # benchmarks/ is this script's folder
 
-from gaitlib import export as X
-from gaitlib.data import trial_path
-from gaitlib.dynamics import FOOT_JOINT, inverse_dynamics, joint_torques
-from gaitlib.io import load_trial
-from gaitlib.pipeline import run_ida
-from gaitlib.results import write_results
+from gaitlib.apps import export as X
+from gaitlib.io.data import trial_path
+from gaitlib.kinetics.inverse_dynamics import FOOT_JOINT, inverse_dynamics, joint_torques
+from gaitlib.io.trial import load_trial
+from gaitlib.kinetics.pipeline import run_ida
+from gaitlib.book.results import write_results
 
 ROOT = Path(__file__).resolve().parents[1]
 PEERS = {"biorbd": ROOT / ".peers" / "biorbd" / "bin" / "python", "opensim": ROOT / ".peers" / "opensim" / "bin" / "python"}

@@ -8,7 +8,7 @@ Run: ``OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/realtime.py``
 
 The stream is calibrated on the first 3 s (subject model, plate of each foot, double-support
 duration, and its filter: one lagged linear filter per coordinate fitted to the offline
-smoothing of that window, :func:`gaitlib.realtime.calibrated_filter_weights`) and is then fed
+smoothing of that window, :func:`gaitlib.apps.streaming.calibrated_filter_weights`) and is then fed
 all frames as fast as it can; the whole replay is timed five times and each percentile is the
 minimum of the five (wall time per push; on a shared machine it is inflated by the others'
 load, recorded as ``load_average``; ``compute_ms_p99_each_replay`` keeps every replay's p99,
@@ -20,7 +20,7 @@ same frames, over all frames and over those after the calibration window (``_aft
 * ``torque_rmse_pct_of_range``: the offline chain as the chapters run it (SSA on the
   markers, SSA on z, smoothing splines: zero-phase);
 * ``torque_rmse_pct_of_range_same_filter``: the offline chain with the stream's own filter in
-  place of SSA + splines (:func:`gaitlib.realtime.offline_local_fit_torques`): what
+  place of SSA + splines (:func:`gaitlib.apps.streaming.offline_local_fit_torques`): what
   streaming itself costs (one Gauss–Newton step, causal phases, predicted toe offs).
 
 ``local_fit`` repeats the accuracy with the Savitzky–Golay local fit of the same lag (the
@@ -34,11 +34,11 @@ import os
 
 import numpy as np
 
-from gaitlib.data import trial_path
-from gaitlib.io import load_trial
-from gaitlib.pipeline import run_ida
-from gaitlib.realtime import STAGES, StreamingIDA, accuracy_against_offline, offline_local_fit_torques
-from gaitlib.results import write_results
+from gaitlib.io.data import trial_path
+from gaitlib.io.trial import load_trial
+from gaitlib.kinetics.pipeline import run_ida
+from gaitlib.apps.streaming import STAGES, StreamingIDA, accuracy_against_offline, offline_local_fit_torques
+from gaitlib.book.results import write_results
 
 LAG_FRAMES = 5
 REPEATS = 5

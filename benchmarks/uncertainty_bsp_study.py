@@ -12,10 +12,10 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 
-from gaitlib import uncertainty as U
-from gaitlib.data import trial_path
-from gaitlib.io import load_trial
-from gaitlib.results import write_results
+from gaitlib.studies import uncertainty as U
+from gaitlib.io.data import trial_path
+from gaitlib.io.trial import load_trial
+from gaitlib.book.results import write_results
 
 
 def main(workers: int = 2, n_samples: int = 1000) -> None:

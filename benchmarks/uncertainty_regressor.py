@@ -9,9 +9,9 @@ import time
 
 import numpy as np
 
-from gaitlib import uncertainty as U
-from gaitlib.data import trial_path
-from gaitlib.io import load_trial
+from gaitlib.studies import uncertainty as U
+from gaitlib.io.data import trial_path
+from gaitlib.io.trial import load_trial
 
 
 def main(n_brute: int = 30, n_regressor: int = 1000) -> None:

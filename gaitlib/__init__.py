@@ -8,7 +8,7 @@ Lab frame
 Units
     SI everywhere inside the library: metres, seconds, kilograms, newtons, newton-metres,
     radians. Conversions (mm, N·mm, degrees) happen only at the I/O boundary (:mod:`gaitlib.io`,
-    :mod:`gaitlib.forceplates`). Names carry the
+    :mod:`gaitlib.io.forceplates`). Names carry the
     unit where it is not obvious (``*_m``, ``*_N``, ``*_Nm``, ``*_s``, ``*_hz``, ``*_kg``).
 Arrays
     Time series are ``(n_frames, ...)``; 3-vectors are the last axis.

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gaitlib.data import trial_path as _trial_path
-from gaitlib.io import Trial, load_trial
+from gaitlib.io.data import trial_path as _trial_path
+from gaitlib.io.trial import Trial, load_trial
 
 
 @pytest.fixture(scope="session")
@@ -20,7 +20,7 @@ def trial_file() -> Path:
 @pytest.fixture(scope="session")
 def fullbody_file() -> Path:
     """The full-body Plug-in-Gait walk of pyc3dsample (fetched and checksummed if missing)."""
-    from gaitlib.data import fullbody_trial_path
+    from gaitlib.io.data import fullbody_trial_path
 
     return fullbody_trial_path()
 
@@ -97,7 +97,7 @@ def write_synthetic_c3d(
 @pytest.fixture(scope="session")
 def trial_ida(trial):
     """The whole Chapter 4 chain on the real trial (about 3 s)."""
-    from gaitlib.pipeline import run_ida
+    from gaitlib.kinetics.pipeline import run_ida
 
     return run_ida(trial)
 

@@ -1,7 +1,7 @@
 """Slow, obviously-correct reference implementations used only by the tests.
 
 * :func:`build_pinocchio_planar_model` — the Pinocchio model equivalent to a
-  :class:`gaitlib.natural.PlanarTreeSpec` (root ``PX·PZ·RY`` composite joint, one ``RY`` per
+  :class:`gaitlib.body.natural.PlanarTreeSpec` (root ``PX·PZ·RY`` composite joint, one ``RY`` per
   child), so that ``rnea`` gives the truth the natural-coordinates IDA is checked against.
 * :class:`SumOfSines` — smooth analytic driver histories with exact derivatives.
 * Planar rigid-body kinetic energy ``½ m v_G² + ½ I_G ω²`` by hand.
@@ -16,9 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from gaitlib.dynamics import ANKLE_FRAME, FOOT_JOINT, Motion
-from gaitlib.natural import PlanarSegment, PlanarTreeSpec
-from gaitlib.sharing import Wrench
+from gaitlib.kinetics.inverse_dynamics import ANKLE_FRAME, FOOT_JOINT
+from gaitlib.motion.coordinates import Motion
+from gaitlib.body.natural import PlanarSegment, PlanarTreeSpec
+from gaitlib.kinetics.wrench import Wrench
 
 
 def build_pinocchio_planar_model(
@@ -184,7 +185,7 @@ def joint_torques_three_passes(model: pin.Model, motion: Motion, foot_wrenches: 
     per frame, the ankle positions by ``framesForwardKinematics`` (one pass per foot), the
     foot placements by ``forwardKinematics`` and ``rnea`` with the foot wrenches as
     ``fext`` (three kinematics passes per frame). Slow, obviously correct: the truth
-    :func:`gaitlib.dynamics.joint_torques` is tested against."""
+    :func:`gaitlib.kinetics.inverse_dynamics.joint_torques` is tested against."""
     data = model.createData()
     n = len(motion.t_s)
     jids = {side: model.getJointId(FOOT_JOINT[side]) for side in foot_wrenches}
@@ -214,7 +215,7 @@ def joint_torques_three_passes(model: pin.Model, motion: Motion, foot_wrenches: 
 
 
 def pinocchio_model_from_biomod(path) -> pin.Model:
-    """A Pinocchio model read back from a ``.bioMod`` written by :mod:`gaitlib.export`, with
+    """A Pinocchio model read back from a ``.bioMod`` written by :mod:`gaitlib.apps.export`, with
     the file's own parameterisation: per segment, ``PX·PY·PZ`` (if ``translations xyz``)
     then ``RX·RY·RZ`` one-axis joints (body-fixed), the segment's inertia on the last one.
     A second formulation of the exported model: its RNEA gives the generalised forces of
@@ -258,12 +259,12 @@ def pinocchio_model_from_biomod(path) -> pin.Model:
 
 
 def contact_forces_per_frame(kin, params: np.ndarray, *, friction: str, min_impact_speed_m_s: float = 0.1) -> np.ndarray:
-    """Slow reference of :func:`gaitlib.contact.sphere_forces` for one candidate: a plain loop
+    """Slow reference of :func:`gaitlib.contact.spheres.sphere_forces` for one candidate: a plain loop
     over frames and spheres, written from Eq. (6.1)–(6.12) directly.
 
     Parameters
     ----------
-    kin : gaitlib.contact.FootKinematics
+    kin : gaitlib.contact.spheres.FootKinematics
     params : ndarray, shape (S, 9)
     friction : {"none", "bristle", "coulomb"}
 
@@ -391,8 +392,8 @@ def subtree_newton_euler_torques(model, q: np.ndarray, v: np.ndarray, a: np.ndar
 def independent_coordinates_per_frame(model: pin.Model, q: np.ndarray) -> np.ndarray:
     """Thesis independent coordinates z (Section 4.3.2) with Pinocchio's own forward
     kinematics, one ``forwardKinematics`` per frame (the implementation the array version of
-    :func:`gaitlib.consistency.independent_coordinates` replaces)."""
-    from gaitlib.model import angles_from_rotation
+    :func:`gaitlib.motion.coordinates.independent_coordinates` replaces)."""
+    from gaitlib.core.rotations import angles_from_rotation
 
     data = model.createData()
     q = np.atleast_2d(q)
@@ -408,9 +409,9 @@ def independent_coordinates_per_frame(model: pin.Model, q: np.ndarray) -> np.nda
 
 def ssa_filter_by_svd(x: np.ndarray, *, window: int, n_components: int, passes: int) -> tuple[np.ndarray, np.ndarray]:
     """Sequential SSA filter, one series and pass at a time by the SVD of its trajectory
-    matrix (:func:`gaitlib.signal.ssa_pass`): the implementation the lag-covariance version
-    of :func:`gaitlib.signal.ssa_filter` replaces. Returns (filtered, eigenvalues (passes, L, n_series))."""
-    from gaitlib.signal import ssa_pass
+    matrix (:func:`gaitlib.motion.signal.ssa_pass`): the implementation the lag-covariance version
+    of :func:`gaitlib.motion.signal.ssa_filter` replaces. Returns (filtered, eigenvalues (passes, L, n_series))."""
+    from gaitlib.motion.signal import ssa_pass
 
     flat = np.asarray(x, dtype=float).reshape(len(x), -1)
     out = flat.copy()
@@ -426,7 +427,7 @@ def ssa_filter_by_svd(x: np.ndarray, *, window: int, n_components: int, passes: 
 
 def frame_positions_per_frame(model: pin.Model, q: np.ndarray, frame: str) -> np.ndarray:
     """World position (n, 3) of a frame by Pinocchio's ``framesForwardKinematics``, frame by
-    frame (what :func:`gaitlib.dynamics.frame_positions` did before its array version)."""
+    frame (what :func:`gaitlib.kinetics.inverse_dynamics.frame_positions` did before its array version)."""
     data = model.createData()
     fid = model.getFrameId(frame)
     out = np.zeros((len(q), 3))

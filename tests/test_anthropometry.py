@@ -1,4 +1,4 @@
-"""Tests of gaitlib.anthropometry against the thesis tables and hand-computed values."""
+"""Tests of gaitlib.body.anthropometry against the thesis tables and hand-computed values."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from gaitlib import anthropometry as an
-from gaitlib.anthropometry import (
+from gaitlib.body import anthropometry as an
+from gaitlib.body.anthropometry import (
     AnthropometryError,
     Measurement,
     SegmentBSP,
@@ -114,7 +114,7 @@ def test_bsp_thesis_3d_sums_to_subject_mass() -> None:
 
 def test_de_leva_fractions_sum_to_one() -> None:
     for sex, raw in (("male", 100.00), ("female", 99.99)):
-        rows = an._de_leva_rows(sex)
+        rows = an.de_leva_rows(sex)
         pct = sum(rows[r][1] for _, r in an._DE_LEVA_SEGMENTS)
         assert pct == pytest.approx(raw, abs=1e-9)
         b = bsp_de_leva(55.33, 1.720, sex=sex)

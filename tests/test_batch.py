@@ -1,4 +1,4 @@
-"""gaitlib.batch: many trials through a local process pool and a Dask cluster; bad files
+"""gaitlib.apps.batch: many trials through a local process pool and a Dask cluster; bad files
 are reported, none is lost, and the outputs equal single runs of ``gaitlib ida``."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from gaitlib import batch, cli
+from gaitlib.apps import batch, cli
 
 
 @pytest.fixture(scope="module")

@@ -54,7 +54,7 @@ def test_every_plotting_call_shows_a_figure(path):
     assert not missing, f"{path.name}: code cells {missing} build a figure that is never displayed"
 
 
-#: A separator row of :func:`gaitlib.results.format_table` ("-----  ----"): a monospace text table.
+#: A separator row of :func:`gaitlib.core.formatting.format_table` ("-----  ----"): a monospace text table.
 _TEXT_TABLE = re.compile(r"^ *-{2,}(?: {2,}-{2,})+ *$", re.M)
 _HIDDEN = {"hide-input", "remove-input", "hide-cell", "remove-cell"}
 
@@ -98,7 +98,7 @@ def test_code_is_hidden_and_tables_are_captioned(path):
     visible = [i for i, c in enumerate(cells) if not _HIDDEN & set(c["metadata"].get("tags", []))]
     assert not visible, f"{path.name}: code cells {visible} show their code (tag them hide-input or remove-input)"
     text_tables = [i for i, c in enumerate(cells) if printed_text_tables(c)]
-    assert not text_tables, f"{path.name}: code cells {text_tables} print a monospace table (use gaitlib.results.table)"
+    assert not text_tables, f"{path.name}: code cells {text_tables} print a monospace table (use gaitlib.book.results.table)"
     dumps = [i for i, c in enumerate(cells) if printed_json(c)]
     assert not dumps, f"{path.name}: code cells {dumps} show a JSON dump (tag the headline cell remove-cell)"
 

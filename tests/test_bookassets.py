@@ -1,6 +1,6 @@
-"""gaitlib.bookassets: offline MathJax and the remote-asset check of the built HTML."""
+"""gaitlib.book.assets: offline MathJax and the remote-asset check of the built HTML."""
 
-from gaitlib import bookassets
+from gaitlib.book import assets as bookassets
 
 
 def test_mathjax_bundle_is_self_contained(tmp_path):
@@ -51,8 +51,8 @@ def test_math_check_catches_a_missing_mathjax_component(tmp_path):
 
 
 def test_tables_are_numbered_across_the_book():
-    from gaitlib.bookassets import document_order, renumber_tables
-    from gaitlib.results import Table
+    from gaitlib.book.assets import document_order, renumber_tables
+    from gaitlib.book.results import Table
 
     html = Table([{"a": 1.0}], caption="first", number=1)._repr_html_() + "<p>Table 1 of the thesis</p>" \
         + Table([{"a": 2.0}], caption="second", number=2)._repr_html_()

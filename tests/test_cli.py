@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gaitlib.cli import main
+from gaitlib.apps.cli import main
 
 
 def test_cli_writes_moments_wrenches_and_summary(tmp_path, trial_file, trial_ida, capsys):
@@ -35,7 +35,7 @@ def _assert_moments_match_newton_euler(out, res):
     (foot_wrenches.csv) on the chain's motion, at 40 frames spread over the trial."""
     from reference import subtree_newton_euler_torques
 
-    from gaitlib.dynamics import ANKLE_FRAME, FOOT_JOINT, frame_positions
+    from gaitlib.kinetics.inverse_dynamics import ANKLE_FRAME, FOOT_JOINT, frame_positions
 
     csv = np.genfromtxt(out / "joint_moments.csv", delimiter=",", names=True)
     feet = np.genfromtxt(out / "foot_wrenches.csv", delimiter=",", names=True)
@@ -134,7 +134,7 @@ def _unprivileged_runner(tmp_path):
     ``nobody`` if that user can start this interpreter and import this worktree's gaitlib,
     else root without the capabilities that bypass permissions (``setpriv``: a directory
     root owns with mode 0o555 is then read-only to it). None if neither works here."""
-    probe = [sys.executable, "-c", "import gaitlib.cli"]
+    probe = [sys.executable, "-c", "import gaitlib.apps.cli"]
     env = {**os.environ, "PYTHONPATH": str(REPO), "PYTHONDONTWRITEBYTECODE": "1"}
     if os.geteuid() != 0:
         return lambda cmd: subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=tmp_path)
@@ -160,7 +160,7 @@ def test_unwritable_out_is_one_line_and_exit_2(tmp_path, trial_file):
     locked.chmod(0o555)
     try:
         for out, says in ((locked, "the directory is not writable"), (locked / "new", "is not writable")):
-            r = run([sys.executable, "-m", "gaitlib.cli", "ida", str(trial_file), "--out", str(out)])
+            r = run([sys.executable, "-m", "gaitlib.apps.cli", "ida", str(trial_file), "--out", str(out)])
             lines = r.stderr.strip().splitlines()
             assert r.returncode == 2 and len(lines) == 1, r.stderr
             assert lines[0].startswith(f"gaitlib ida: --out {out}: ") and says in lines[0], lines[0]

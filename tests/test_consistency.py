@@ -1,13 +1,16 @@
-"""gaitlib.consistency: the weighted consistency solve recovers synthetic truth; the
+"""gaitlib.motion.consistency: the weighted consistency solve recovers synthetic truth; the
 independent-coordinate maps are exact inverses and their derivatives match finite differences."""
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from gaitlib import consistency as C
-from gaitlib.anthropometry import bsp_trial, trial_geometry
-from gaitlib.model import build_trial_model
+from gaitlib.motion import consistency as C, coordinates, markers as C_markers
+from gaitlib.protocols import targets as C_targets
+from gaitlib.body import batch_kinematics, subject as C_subject
+from gaitlib.core import rotations as C_rotations
+from gaitlib.body.anthropometry import bsp_trial, trial_geometry
+from gaitlib.body.model import build_trial_model
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +35,7 @@ def _smooth_q(model, n=40, seed=0):
 
 def test_consistency_recovers_a_synthetic_motion_exactly(model):
     _, q_true = _smooth_q(model)
-    targets = C.model_targets(model, q_true, C.TRIAL_TARGETS)
+    targets = C.model_targets(model, q_true, C_targets.TRIAL_TARGETS)
     res = C.solve_consistency(model, targets, tol=1e-12)
     assert res.converged.all()
     err = max(np.abs(pin.difference(model, a, b)).max() for a, b in zip(res.q, q_true))
@@ -42,13 +45,13 @@ def test_consistency_recovers_a_synthetic_motion_exactly(model):
 
 def test_consistency_with_noisy_targets_stays_rigid_and_close(model):
     _, q_true = _smooth_q(model, seed=1)
-    targets = C.model_targets(model, q_true, C.TRIAL_TARGETS)
+    targets = C.model_targets(model, q_true, C_targets.TRIAL_TARGETS)
     rng = np.random.default_rng(2)
-    noisy = C.Targets(targets.time_s, {k: v + rng.normal(scale=0.003, size=v.shape) for k, v in targets.points.items()},
+    noisy = C_targets.Targets(targets.time_s, {k: v + rng.normal(scale=0.003, size=v.shape) for k, v in targets.points.items()},
                       targets.axes)
     res = C.solve_consistency(model, noisy)
     # segment lengths are those of the model by construction; the fit is within the noise
-    back = C.model_targets(model, res.q, C.TRIAL_TARGETS)
+    back = C.model_targets(model, res.q, C_targets.TRIAL_TARGETS)
     thigh = np.linalg.norm(back.points["J2"] - back.points["J12"], axis=1)
     assert np.ptp(thigh) < 1e-12
     assert 0.001 < np.median(res.residual_rms_m) < 0.004
@@ -56,7 +59,7 @@ def test_consistency_with_noisy_targets_stays_rigid_and_close(model):
 
 def test_non_convergence_is_reported(model):
     _, q_true = _smooth_q(model, n=3)
-    targets = C.model_targets(model, q_true, C.TRIAL_TARGETS)
+    targets = C.model_targets(model, q_true, C_targets.TRIAL_TARGETS)
     with pytest.warns(C.ConsistencyWarning, match="did not converge"):
         res = C.solve_consistency(model, targets, max_iter=1)
     assert not res.converged.all()
@@ -64,8 +67,8 @@ def test_non_convergence_is_reported(model):
 
 def test_independent_coordinates_round_trip(model):
     _, q = _smooth_q(model, seed=3)
-    z = C.independent_coordinates(model, q)
-    q2, _, _ = C.state_from_independent(model, z, np.zeros_like(z), np.zeros_like(z))
+    z = coordinates.independent_coordinates(model, q)
+    q2, _, _ = coordinates.state_from_independent(model, z, np.zeros_like(z), np.zeros_like(z))
     err = max(np.abs(pin.difference(model, a, b)).max() for a, b in zip(q, q2))
     assert err < 1e-12
 
@@ -85,17 +88,17 @@ def test_velocities_and_accelerations_match_finite_differences(model):
 
     t = np.linspace(0.1, 0.9, 9)
     h = 1e-5
-    q, v, a = C.state_from_independent(model, zt(t), zt(t, 1), zt(t, 2))
-    qp, vp, _ = C.state_from_independent(model, zt(t + h), zt(t + h, 1), zt(t + h, 2))
-    qm, vm, _ = C.state_from_independent(model, zt(t - h), zt(t - h, 1), zt(t - h, 2))
+    q, v, a = coordinates.state_from_independent(model, zt(t), zt(t, 1), zt(t, 2))
+    qp, vp, _ = coordinates.state_from_independent(model, zt(t + h), zt(t + h, 1), zt(t + h, 2))
+    qm, vm, _ = coordinates.state_from_independent(model, zt(t - h), zt(t - h, 1), zt(t - h, 2))
     v_fd = np.array([pin.difference(model, a_, b_) / (2 * h) for a_, b_ in zip(qm, qp)])
     np.testing.assert_allclose(v, v_fd, atol=1e-6 * np.abs(v).max())
     np.testing.assert_allclose(a, (vp - vm) / (2 * h), atol=1e-6 * np.abs(a).max())
 
 
 def test_real_trial_targets_and_subject_model(trial):
-    targets, _ = C.joint_targets(trial)
-    subject = C.fit_subject_model(trial, targets)
+    targets, _ = C_markers.joint_targets(trial)
+    subject = C_subject.fit_subject_model(trial, targets)
     assert subject.model.nv == 27
     assert pin.computeTotalMass(subject.model) == pytest.approx(trial.subject.mass_kg)
     # the model's thigh is the mean marker-derived hip–knee distance (≈ 0.44 m for 1.72 m)
@@ -111,12 +114,12 @@ def test_real_trial_targets_and_subject_model(trial):
 def _noisy_targets(model, *, n=60, seed=5, point_sd_m=0.004, axis_sd_rad=0.03):
     """Targets of a smooth motion with noise on the points and on the axes (rotations)."""
     _, q_true = _smooth_q(model, n=n, seed=seed)
-    targets = C.model_targets(model, q_true, C.TRIAL_TARGETS)
+    targets = C.model_targets(model, q_true, C_targets.TRIAL_TARGETS)
     rng = np.random.default_rng(seed + 100)
     points = {k: v + rng.normal(scale=point_sd_m, size=v.shape) for k, v in targets.points.items()}
     axes = {k: np.array([R @ pin.exp3(rng.normal(scale=axis_sd_rad, size=3)) for R in v])
             for k, v in targets.axes.items()}
-    return C.Targets(targets.time_s, points, axes)
+    return C_targets.Targets(targets.time_s, points, axes)
 
 
 def _max_tangent_difference(model, qa, qb):
@@ -143,7 +146,7 @@ def test_batched_solve_hands_frames_with_missing_targets_to_the_frame_by_frame_s
     axes = dict(targets.axes)
     axes["RS"] = axes["RS"].copy()
     axes["RS"][20:25] = np.nan  # the right shank's orientation is not measured there
-    gappy = C.Targets(targets.time_s, targets.points, axes)
+    gappy = C_targets.Targets(targets.time_s, targets.points, axes)
     seq = C.solve_consistency(model, gappy, batched=False)
     bat = C.solve_consistency(model, gappy, batched=True)
     held = bat.undetermined_frames
@@ -162,7 +165,7 @@ def test_batched_solve_in_threads_equals_one_thread(model):
     axes = dict(targets.axes)
     axes["RS"] = axes["RS"].copy()
     axes["RS"][300:304] = np.nan
-    gappy = C.Targets(targets.time_s, targets.points, axes)
+    gappy = C_targets.Targets(targets.time_s, targets.points, axes)
     one = C.solve_consistency(model, gappy, workers=1)
     two = C.solve_consistency(model, gappy, workers=2)
     assert one.undetermined_frames[300:304].all() and one.undetermined_frames.sum() == 4
@@ -174,32 +177,32 @@ def test_batched_kinematics_match_pinocchio(model):
     """Forward kinematics, integrate, log₃ / Jlog₃ and the quaternion of a rotation, array
     versions against Pinocchio's own, on random configurations."""
     rng = np.random.default_rng(7)
-    tree = C._tree(model)
+    tree = batch_kinematics.joint_tree(model)
     q = np.array([pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq)) for _ in range(12)])
     dq = rng.normal(scale=0.5, size=(12, model.nv))
     dq[0] = 0.0
     dq[1] *= 1e-8  # small-angle branches
-    R, p = C._joint_placements_batch(tree, q)
+    R, p = batch_kinematics.joint_placements_batch(tree, q)
     data = model.createData()
     for k in range(12):
         pin.forwardKinematics(model, data, q[k])
         for j in range(1, model.njoints):
             np.testing.assert_allclose(R[k, j - 1], data.oMi[j].rotation, atol=1e-14)
             np.testing.assert_allclose(p[k, j - 1], data.oMi[j].translation, atol=1e-14)
-    q_new = C._integrate_batch(tree, q, dq)
+    q_new = batch_kinematics.integrate_batch(tree, q, dq)
     for k in range(12):
         assert np.abs(pin.difference(model, pin.integrate(model, q[k], dq[k]), q_new[k])).max() < 1e-13
     w_true = rng.normal(scale=1.0, size=(12, 3))
     w_true[0] = 1e-7 * w_true[0]
     Rs = np.array([pin.exp3(w) for w in w_true])
-    w, theta = C._log3_batch(Rs)
-    J = C._jlog3_batch(w, theta)
+    w, theta = C_rotations.log3_batch(Rs)
+    J = C_rotations.jlog3_batch(w, theta)
     for k in range(12):
         np.testing.assert_allclose(w[k], pin.log3(Rs[k]), atol=1e-13)
         np.testing.assert_allclose(J[k], pin.Jlog3(Rs[k]), atol=1e-12)
     # every branch of the conversion: positive trace, and each diagonal pivot (θ near π)
     Rs = np.concatenate([Rs, [pin.exp3(np.pi * 0.999 * e) for e in np.eye(3)]])
-    quat = C._rotation_to_quaternion(Rs)
+    quat = C_rotations.rotation_to_quaternion(Rs)
     for k in range(len(Rs)):
         np.testing.assert_allclose(quat[k], pin.Quaternion(Rs[k]).coeffs(), rtol=0, atol=1e-15)  # same sign too
 
@@ -208,5 +211,5 @@ def test_independent_coordinates_equal_the_per_frame_pinocchio_version(model):
     from reference import independent_coordinates_per_frame
 
     _, q = _smooth_q(model, n=50, seed=8)
-    np.testing.assert_allclose(C.independent_coordinates(model, q), independent_coordinates_per_frame(model, q),
+    np.testing.assert_allclose(coordinates.independent_coordinates(model, q), independent_coordinates_per_frame(model, q),
                                rtol=0, atol=1e-14)

@@ -12,8 +12,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from gaitlib import contact as C
-from gaitlib.uncertainty import InProcessExecutor
+from gaitlib.contact import spheres as C
+from gaitlib.studies.uncertainty import InProcessExecutor
 from reference import contact_forces_per_frame
 
 
@@ -224,7 +224,7 @@ def test_identification_is_seeded_and_executor_independent():
 
 
 def test_belt_speed_from_stance_motion():
-    from gaitlib.dynamics import Phase
+    from gaitlib.motion.events import Phase
 
     t = np.arange(200) / 100.0
     v = np.zeros((200, 3))

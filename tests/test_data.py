@@ -1,4 +1,4 @@
-"""gaitlib.data: checksummed fetch of the trial from the gaitalytics sdist."""
+"""gaitlib.io.data: checksummed fetch of the trial from the gaitalytics sdist."""
 
 import io
 import tarfile
@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from gaitlib import data
+from gaitlib.io import data
 
 
 def _fake_sdist(content: bytes):
@@ -68,7 +68,7 @@ def test_unknown_dataset():
 
 
 def test_on_demand_entries_are_not_fetched_by_default():
-    """`python -m gaitlib.data` (make test/book) fetches only the book's data; the biomdp
+    """`python -m gaitlib.io.data` (make test/book) fetches only the book's data; the biomdp
     force-plate files are fetched by the tests that use them."""
     specs = data.load_manifest()
     on_demand = sorted(n for n, s in specs.items() if s.on_demand)

@@ -1,14 +1,16 @@
-"""gaitlib.dynamics: the IDA root wrench and foot-wrench joint torques against statics by hand."""
+"""gaitlib.kinetics.inverse_dynamics: the IDA root wrench and foot-wrench joint torques against statics by hand."""
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from gaitlib.anthropometry import bsp_trial, trial_geometry
-from gaitlib.dynamics import Motion, Phase, inverse_dynamics, joint_torques, rmse, support_phases
-from gaitlib.io import GaitEvent
-from gaitlib.model import build_trial_model, reference_configuration
-from gaitlib.sharing import Wrench
+from gaitlib.body.anthropometry import bsp_trial, trial_geometry
+from gaitlib.motion.coordinates import Motion
+from gaitlib.motion.events import Phase, support_phases
+from gaitlib.kinetics.inverse_dynamics import inverse_dynamics, joint_torques, rmse
+from gaitlib.io.trial import GaitEvent
+from gaitlib.body.model import build_trial_model, reference_configuration
+from gaitlib.kinetics.wrench import Wrench
 
 
 @pytest.fixture(scope="module")
@@ -195,8 +197,8 @@ def test_closed_form_torques_with_revolute_joints_and_rotated_placements():
 def test_other_joint_types_take_the_per_frame_path():
     """The 2D trial model's root is a composite (PX·PZ·RY) joint: the closed form falls back
     to one forwardKinematics + rnea with fext per frame; same answer as the reference."""
-    from gaitlib.anthropometry import TRIAL_2D_RULES, bsp_2d_from_3d
-    from gaitlib.model import build_trial_2d_model
+    from gaitlib.body.anthropometry import TRIAL_2D_RULES, bsp_2d_from_3d
+    from gaitlib.body.model import build_trial_2d_model
 
     g = trial_geometry(1.72)
     m = build_trial_2d_model(bsp_2d_from_3d(bsp_trial(55.33, 1.72, geometry=g), rules=TRIAL_2D_RULES), geometry=g)
@@ -222,7 +224,7 @@ def test_torques_refuse_wrenches_of_the_wrong_length(model):
 def test_frame_and_foot_com_positions_equal_pinocchio_per_frame(model):
     """The array forward kinematics of frame_positions / foot_com_positions against
     Pinocchio's framesForwardKinematics and oMi·lever, frame by frame, on random configurations."""
-    from gaitlib.dynamics import ANKLE_FRAME, FOOT_JOINT, foot_com_positions, frame_positions
+    from gaitlib.kinetics.inverse_dynamics import ANKLE_FRAME, FOOT_JOINT, foot_com_positions, frame_positions
 
     q = _random_q(model, 15, np.random.default_rng(21))
     data = model.createData()

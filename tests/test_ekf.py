@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm, solve_continuous_are
 
-from gaitlib.ekf import ContinuousEKF, EKFDivergedError, ekf_step, run_ekf
+from gaitlib.contact.ekf import ContinuousEKF, EKFDivergedError, ekf_step, run_ekf
 
 
 def _linear(F: np.ndarray, H: np.ndarray, Q: np.ndarray, R: np.ndarray) -> ContinuousEKF:

@@ -1,4 +1,4 @@
-"""gaitlib.events: plate-threshold and foot-velocity detectors, strides and phases."""
+"""gaitlib.motion.events: plate-threshold and foot-velocity detectors, strides and phases."""
 
 from __future__ import annotations
 
@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gaitlib import events as ev
-from gaitlib.io import ForcePlate, GaitEvent, SubjectInfo, Trial
+from gaitlib.motion import events as ev
+from gaitlib.io.forceplates import ForcePlate
+from gaitlib.io.trial import GaitEvent, SubjectInfo, Trial
 
 
 def _synthetic_trial(fz: np.ndarray, *, foot_z=None, rate=100.0, ratio=10, cop_y=0.1) -> Trial:
@@ -228,7 +229,7 @@ def test_hybrid_detector_hits_known_events_with_a_shared_plate_and_an_end_strike
     left foot off before and the left strike after the crossing landing. The last strike is
     80 ms before the end (as on the real trial); with ``shared_stride=4`` it is on the shared
     plate (as there), so only the foot-velocity landing trough, cut by the end of the
-    recording, can find it (without :func:`gaitlib.events._censored_trough` it is missed)."""
+    recording, can find it (without :func:`gaitlib.motion.events._censored_trough` it is missed)."""
     trial, truth = _treadmill_trial(shared_stride=shared_stride)
     contacts = ev.contact_table(trial)
     assert sum(c["shared"] for c in contacts) == 1
@@ -250,7 +251,7 @@ def test_hybrid_detector_hits_known_events_with_a_shared_plate_and_an_end_strike
 
 
 def test_toe_off_criterion_needs_the_sacrum():
-    from gaitlib.errors import EventError
+    from gaitlib.core.errors import EventError
 
     trial, truth = _treadmill_trial()
     assert ev.sacrum_markers(trial) == ("LPSIS", "RPSIS")

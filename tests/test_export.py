@@ -1,4 +1,4 @@
-"""gaitlib.export: the exported parameterisation against a second formulation (a Pinocchio
+"""gaitlib.apps.export: the exported parameterisation against a second formulation (a Pinocchio
 model read back from the .bioMod, one-axis joints), the .osim contents (CustomJoint and
 BallJoint models), the BallJoint speeds and moments, and the trial files."""
 
@@ -9,9 +9,9 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from gaitlib import cli
-from gaitlib import export as X
-from gaitlib.dynamics import joint_torques
+from gaitlib.apps import cli
+from gaitlib.apps import export as X
+from gaitlib.kinetics.inverse_dynamics import joint_torques
 
 
 def test_xyz_angles_round_trip_and_rate_matrix():
@@ -151,7 +151,7 @@ def _shifted(model, motion, h_s: float):
     """The motion a time ``h_s`` later to second order: q ⊕ (h v + h²/2 a), v + h a."""
     import pinocchio as pin
 
-    from gaitlib.dynamics import Motion
+    from gaitlib.motion.coordinates import Motion
 
     q = np.array([pin.integrate(model, qk, h_s * vk + 0.5 * h_s**2 * ak)
                   for qk, vk, ak in zip(motion.q, motion.v, motion.a)])
@@ -203,7 +203,7 @@ def test_ball_moments_balance_power(trial_ida):
 def test_export_cli_writes_every_file(tmp_path, trial_file, monkeypatch, trial_ida):
     """``gaitlib export``: the six files, a .trc with the joint-centre targets and .mot
     files whose rows match the trial (the chain is the one of ``gaitlib ida``: reuse it)."""
-    from gaitlib import pipeline
+    from gaitlib.kinetics import pipeline
 
     monkeypatch.setattr(pipeline, "run_ida", lambda trial, methods: trial_ida)
     assert cli.main(["export", str(trial_file), "--out", str(tmp_path)]) == 0
@@ -221,8 +221,8 @@ def test_export_cli_writes_every_file(tmp_path, trial_file, monkeypatch, trial_i
 
 
 def test_export_refuses_other_joint_types():
-    from gaitlib.anthropometry import TRIAL_2D_RULES, bsp_2d_from_3d, bsp_trial, trial_geometry
-    from gaitlib.model import build_trial_2d_model
+    from gaitlib.body.anthropometry import TRIAL_2D_RULES, bsp_2d_from_3d, bsp_trial, trial_geometry
+    from gaitlib.body.model import build_trial_2d_model
 
     g = trial_geometry(1.72)
     m2 = build_trial_2d_model(bsp_2d_from_3d(bsp_trial(55.33, 1.72, geometry=g), rules=TRIAL_2D_RULES), geometry=g)

@@ -11,12 +11,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from gaitlib import data, events
-from gaitlib.checks import check_subject, plate_weight_kg
-from gaitlib.cli import main
-from gaitlib.errors import EventError, GaitlibError, GaitlibWarning, PlateAssignmentError, PlausibilityError
-from gaitlib.io import ForcePlateError, load_trial
-from gaitlib.pipeline import foot_plate_wrenches, plate_assignment
+from gaitlib.io import data
+from gaitlib.motion import events
+from gaitlib.io.checks import check_subject, plate_weight_kg
+from gaitlib.apps.cli import main
+from gaitlib.core.errors import EventError, GaitlibError, GaitlibWarning, PlateAssignmentError, PlausibilityError
+from gaitlib.core.errors import ForcePlateError
+from gaitlib.io.trial import load_trial
+from gaitlib.kinetics.plates import foot_plate_wrenches, plate_assignment
 
 
 def _ida(capsys, path, out, *extra) -> tuple[int, str]:
@@ -128,7 +130,7 @@ def test_a_foot_on_two_plates_gets_their_sum(trial):
 def test_treadmill_assignment_unchanged(trial):
     """Regression: on the real trial each belt carries one foot throughout, exactly as the
     former one-plate-per-foot rule (plate_feet) gave."""
-    from gaitlib.dynamics import plate_wrench
+    from gaitlib.kinetics.plates import plate_wrench
 
     assignment = plate_assignment(trial)
     assert assignment == {"left": ((0, None),), "right": ((1, None),)}
@@ -156,7 +158,7 @@ def test_sta_runs_when_the_plates_cannot_be_mapped_to_feet(trial):
     """The right belt recorded nothing: the plates then weigh half the subject (so the mass is
     forced), CFP is refused naming the foot, STA runs (the plates only serve as its
     reference) and gives finite joint torques."""
-    from gaitlib.pipeline import run_ida
+    from gaitlib.kinetics.pipeline import run_ida
 
     left, right = trial.plates
     dead = replace(trial, plates=(left, replace(right, force_N=right.force_N * 0, moment_Nm=right.moment_Nm * 0)))
@@ -192,8 +194,9 @@ def test_no_plates_option_ignores_the_plates(capsys, tmp_path, trial_file):
 
 
 def test_segment_lengths_in_the_wrong_unit(trial):
-    from gaitlib.checks import check_segment_lengths
-    from gaitlib.consistency import joint_targets, raw_segment_lengths
+    from gaitlib.io.checks import check_segment_lengths
+    from gaitlib.motion.markers import joint_targets
+    from gaitlib.protocols.targets import raw_segment_lengths
 
     targets, _ = joint_targets(trial, filter="none")
     lengths = raw_segment_lengths(targets)
@@ -244,8 +247,8 @@ def test_cop_outside_the_plate_is_refused(modified_c3d):
 
 @pytest.mark.parametrize("lateral, medial", [("RLEK", "RMEK"), ("LLM", "LMM")])
 def test_swapped_lateral_medial_markers(trial, lateral, medial):
-    from gaitlib.checks import check_lateral_medial
-    from gaitlib.consistency import resolve_protocol
+    from gaitlib.io.checks import check_lateral_medial
+    from gaitlib.protocols.protocol import resolve_protocol
 
     resolved = resolve_protocol(trial, None)
     check_lateral_medial(trial, resolved)  # the real trial as recorded passes
@@ -363,7 +366,7 @@ def test_existing_outputs_need_force(capsys, tmp_path, trial_file):
 def test_force_replaces_every_output_at_once(tmp_path):
     """With --force an existing output directory passes the check, and the finished files of
     the temporary directory replace the old ones together (no mixed directory)."""
-    from gaitlib.cli import OUTPUT_FILES, _check_out, _commit_outputs
+    from gaitlib.apps.ida_command import OUTPUT_FILES, _check_out, _commit_outputs
 
     out = tmp_path / "o"
     out.mkdir()
@@ -401,13 +404,13 @@ def test_unknown_markerset_is_one_line(capsys, tmp_path, trial_file):
 
 
 def test_every_specific_error_is_a_gaitlib_error_and_keeps_its_base():
-    from gaitlib.anthropometry import AnthropometryError, UnknownSegmentError
-    from gaitlib.data import DataFetchError
-    from gaitlib.io import C3DError
-    from gaitlib.kinematics import KinematicsError
-    from gaitlib.markersets import MarkerSetError
-    from gaitlib.pipeline import NoPlatesError
-    from gaitlib.protocol import ProtocolError
+    from gaitlib.body.anthropometry import AnthropometryError, UnknownSegmentError
+    from gaitlib.io.data import DataFetchError
+    from gaitlib.core.errors import C3DError
+    from gaitlib.protocols.joint_centres import KinematicsError
+    from gaitlib.protocols.markersets import MarkerSetError
+    from gaitlib.kinetics.plates import NoPlatesError
+    from gaitlib.protocols.protocol import ProtocolError
 
     for cls, base in ((C3DError, ValueError), (MarkerSetError, ValueError), (ProtocolError, ValueError),
                       (AnthropometryError, ValueError), (UnknownSegmentError, KeyError),

@@ -1,4 +1,4 @@
-"""Tests of :mod:`gaitlib.fdyn` against independent truths.
+"""Tests of :mod:`gaitlib.simulation.fdyn` against independent truths.
 
 Truths: conservation laws of a free flight (centroidal momentum, kinetic energy), closed-form
 small-angle motion of a double pendulum, scipy's Radau at tight tolerance, finite differences
@@ -23,10 +23,10 @@ from reference import (
     seven_segment_spec,
 )
 
-from gaitlib import fdyn
-from gaitlib import natural as nat
-from gaitlib.anthropometry import TRIAL_2D_RULES, bsp_2d_from_3d, bsp_trial, trial_geometry
-from gaitlib.model import build_trial_2d_model, build_trial_model, reference_configuration
+from gaitlib.simulation import fdyn
+from gaitlib.body import natural as nat
+from gaitlib.body.anthropometry import TRIAL_2D_RULES, bsp_2d_from_3d, bsp_trial, trial_geometry
+from gaitlib.body.model import build_trial_2d_model, build_trial_model, reference_configuration
 
 GEO = trial_geometry(1.72)
 BSP = bsp_trial(55.33, 1.72, geometry=GEO)

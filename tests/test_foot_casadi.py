@@ -1,5 +1,5 @@
-"""The compiled CasADi plant and EKF step (gaitlib.foot_casadi) against the Pinocchio/numpy
-reference of gaitlib.foot_contact: rotation functions vs Pinocchio, the free body vs ABA at
+"""The compiled CasADi plant and EKF step (gaitlib.contact.foot_casadi) against the Pinocchio/numpy
+reference of gaitlib.contact.foot_contact: rotation functions vs Pinocchio, the free body vs ABA at
 random states, the plant and its exact Jacobian vs the reference plant and finite differences,
 and a whole EKF-controlled stance (contact starting and ending) vs the reference simulate_ekf."""
 
@@ -8,11 +8,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from gaitlib import contact as C
-from gaitlib import ekf as E
-from gaitlib import foot_casadi as FK
-from gaitlib import foot_contact as FC
-from gaitlib.foot_dynamics import build_foot_model, foot_acceleration
+from gaitlib.contact import spheres as C
+from gaitlib.contact import ekf as E
+from gaitlib.contact import foot_casadi as FK
+from gaitlib.contact import foot_contact as FC
+from gaitlib.contact.foot_dynamics import build_foot_model, foot_acceleration
 
 RNG = np.random.default_rng(11)
 M_KG, COM = 0.9, np.array([0.06, 0.004, -0.035])
@@ -58,7 +58,7 @@ def test_rotation_derivative_is_finite_at_zero():
 
 def test_free_body_acceleration_matches_pinocchio_aba():
     """Second formulation: the symbolic Newton–Euler of one free body vs ``pin.aba`` of the
-    free-flyer foot (gaitlib.foot_dynamics) at random states and wrenches."""
+    free-flyer foot (gaitlib.contact.foot_dynamics) at random states and wrenches."""
     model = build_foot_model(pin.Inertia(M_KG, COM, I_G))
     body, R, nu, w = ca.SX.sym("body", 10), ca.SX.sym("R", 3, 3), ca.SX.sym("nu", 6), ca.SX.sym("w", 6)
     g = ca.SX.sym("g", 3)
@@ -74,7 +74,7 @@ def test_free_body_acceleration_matches_pinocchio_aba():
 
 
 def _reference_plant(sph, R0, ankle, impact):
-    """ẋ of gaitlib.foot_contact.simulate_ekf written from the library's numpy/Pinocchio pieces."""
+    """ẋ of gaitlib.contact.foot_contact.simulate_ekf written from the library's numpy/Pinocchio pieces."""
     model = build_foot_model(pin.Inertia(M_KG, COM, I_G))
 
     def f(x):

@@ -1,4 +1,4 @@
-"""The foot on its contact model (gaitlib.foot_contact) and the sampled EKF step."""
+"""The foot on its contact model (gaitlib.contact.foot_contact) and the sampled EKF step."""
 
 import numpy as np
 import pinocchio as pin
@@ -6,11 +6,11 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import solve_continuous_are
 
-from gaitlib import contact as C
-from gaitlib import ekf as E
-from gaitlib import fdyn
-from gaitlib import foot_contact as FC
-from gaitlib.foot_dynamics import build_foot_model
+from gaitlib.contact import spheres as C
+from gaitlib.contact import ekf as E
+from gaitlib.simulation import fdyn
+from gaitlib.contact import foot_contact as FC
+from gaitlib.contact.foot_dynamics import build_foot_model
 
 M_KG, COM = 0.8, np.array([0.05, 0.0, -0.03])
 I_G = np.diag([8e-4, 3e-3, 3.2e-3])
@@ -22,7 +22,7 @@ def _spheres(c_r=1.0):
 
 
 def test_normal_forces_match_the_vectorised_model():
-    """The one-state normal force equals gaitlib.contact.sphere_forces on the same pose."""
+    """The one-state normal force equals gaitlib.contact.spheres.sphere_forces on the same pose."""
     R = pin.rpy.rpyToMatrix(0.05, -0.1, 0.3)
     p, v, w = np.array([0.1, 0.0, 0.085]), np.array([0.2, 0.0, -0.3]), np.array([0.5, -1.0, 0.2])
     sph = _spheres(0.6)

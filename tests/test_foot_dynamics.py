@@ -4,7 +4,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from gaitlib.foot_dynamics import build_foot_model, foot_acceleration
+from gaitlib.contact.foot_dynamics import build_foot_model, foot_acceleration
 
 
 def test_free_foot_obeys_newton_euler():
@@ -52,9 +52,9 @@ def test_foot_at_rest_held_by_its_weight_does_not_accelerate():
 def test_ankle_wrench_matches_the_whole_body_joint_torque(trial_ida):
     """Second formulation: the moment the shank exerts on the foot, from Newton–Euler on the
     foot alone with the CFP ground wrench, equals the ankle joint torque of the whole-body RNEA
-    with the same foot wrenches (gaitlib.dynamics.joint_torques), frame by frame; and driving
+    with the same foot wrenches (gaitlib.kinetics.inverse_dynamics.joint_torques), frame by frame; and driving
     the free foot with ankle + ground wrench reproduces its measured acceleration."""
-    from gaitlib.foot_dynamics import ankle_wrench, foot_model_from_trial, foot_state
+    from gaitlib.contact.foot_dynamics import ankle_wrench, foot_model_from_trial, foot_state
 
     res = trial_ida
     side = "right"

@@ -1,4 +1,4 @@
-"""gaitlib.forceplates: C3D plate types 1-4 → the wrench on the subject in the lab frame.
+"""gaitlib.io.forceplates: C3D plate types 1-4 → the wrench on the subject in the lab frame.
 
 Independent truths used here:
 
@@ -23,10 +23,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gaitlib import data
-from gaitlib import forceplates as fp
-from gaitlib import io as gio
-from gaitlib.io import contiguous_runs
+from gaitlib.io import data
+from gaitlib.io import forceplates as fp
+from gaitlib.io import c3d, forceplates as gio_forceplates, trial as gio
+from gaitlib.core import errors as gio_errors
+from gaitlib.io.c3d import contiguous_runs
 
 G = 9.81
 KISTLER = ("kistler_cmj", "kistler_dj", "kistler_cop")
@@ -213,7 +214,7 @@ def test_load_trial_vicon_jump_markers_plates_no_mass(fetched):
     assert trial.markers_m.shape == (1600, 28, 3) and trial.marker_rate_hz == 200.0
     assert trial.analog_rate_hz == 2000.0 and [p.sign for p in trial.plates] == [1, 1]
     assert trial.subject.mass_kg is None
-    with pytest.raises(gio.MissingSubjectDataError, match="body mass"):
+    with pytest.raises(gio_errors.MissingSubjectDataError, match="body mass"):
         trial.subject.require_mass()
     plate = trial.plates_at_marker_rate()[0]
     quiet = slice(0, 700)
@@ -449,23 +450,23 @@ def _one_plate(tmp_path, *, ptype=2, n_ch=6, corners=None, origin=(0, 0, -40.0),
 
 
 def test_fault_unsupported_type(tmp_path):
-    with pytest.raises(gio.ForcePlateError, match=r"plate 1 has FORCE_PLATFORM:TYPE 5"):
+    with pytest.raises(gio_errors.ForcePlateError, match=r"plate 1 has FORCE_PLATFORM:TYPE 5"):
         fp.load_plates(_one_plate(tmp_path, ptype=5))
 
 
 def test_fault_type3_with_six_channels(tmp_path):
-    with pytest.raises(gio.ForcePlateError, match=r"plate 1 \(type 3\) needs 8 channels.*CHANNEL lists 6"):
+    with pytest.raises(gio_errors.ForcePlateError, match=r"plate 1 \(type 3\) needs 8 channels.*CHANNEL lists 6"):
         fp.load_plates(_one_plate(tmp_path, ptype=3, n_ch=6))
 
 
 def test_fault_channel_beyond_analogs(tmp_path):
-    with pytest.raises(gio.ForcePlateError, match=r"plate 1: FORCE_PLATFORM:CHANNEL names analog channel 9"):
+    with pytest.raises(gio_errors.ForcePlateError, match=r"plate 1: FORCE_PLATFORM:CHANNEL names analog channel 9"):
         fp.load_plates(_one_plate(tmp_path, channel_rows=[1, 2, 3, 4, 5, 9]))
 
 
 def test_fault_degenerate_corners(tmp_path):
     corners = np.array([[0, 0, 0], [100, 0, 0], [200, 0, 0], [300, 0, 0.0]])
-    with pytest.raises(gio.ForcePlateError, match=r"plate 1: FORCE_PLATFORM:CORNERS are degenerate"):
+    with pytest.raises(gio_errors.ForcePlateError, match=r"plate 1: FORCE_PLATFORM:CORNERS are degenerate"):
         fp.load_plates(_one_plate(tmp_path, corners=corners))
 
 
@@ -473,13 +474,13 @@ def test_fault_type4_short_calibration_matrix(tmp_path):
     """(ezc3d's writer always keeps an empty CAL_MATRIX, read as the identity; a truncated one
     is refused.)"""
     extra = [("FORCE_PLATFORM", "CAL_MATRIX", np.eye(4)[:, :, None])]
-    with pytest.raises(gio.ForcePlateError, match=r"plate 1: FORCE_PLATFORM:CAL_MATRIX has 16 values"):
+    with pytest.raises(gio_errors.ForcePlateError, match=r"plate 1: FORCE_PLATFORM:CAL_MATRIX has 16 values"):
         fp.load_plates(_one_plate(tmp_path, ptype=4, cal=None, extra=extra))
 
 
 def test_fault_kistler_cop_correction_refused(tmp_path):
     extra = [("FORCE_PLATFORM", "FPCOPPOLY", np.r_[1e-6, np.zeros(11)])]
-    with pytest.raises(gio.ForcePlateError, match="FPCOPPOLY"):
+    with pytest.raises(gio_errors.ForcePlateError, match="FPCOPPOLY"):
         fp.load_plates(_one_plate(tmp_path, ptype=3, n_ch=8, extra=extra))
 
 
@@ -487,14 +488,14 @@ def test_fault_no_plates_and_bad_rotation(tmp_path, trial_file):
     from tests.conftest import write_synthetic_c3d
 
     markers = {"A": np.zeros((5, 3))}
-    with pytest.raises(gio.ForcePlateError, match="no force plate"):
+    with pytest.raises(gio_errors.ForcePlateError, match="no force plate"):
         fp.load_plates(write_synthetic_c3d(tmp_path / "noplate.c3d", markers_mm=markers))
     with pytest.raises(ValueError, match="proper 3 × 3 rotation"):
         fp.load_plates(trial_file, rotation=np.diag([1.0, 1.0, -1.0]))
 
 
 def test_io_reexports_the_plate_api():
-    assert gio.ForcePlate is fp.ForcePlate and gio.load_plates is fp.load_plates
-    assert gio.COP_THRESHOLD_N == fp.COP_THRESHOLD_N
+    assert gio_forceplates.ForcePlate is fp.ForcePlate and gio_forceplates.load_plates is fp.load_plates
+    assert c3d.COP_THRESHOLD_N == fp.COP_THRESHOLD_N
     with pytest.raises(AttributeError):
         gio.no_such_name  # noqa: B018

@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gaitlib import io as gio
+from gaitlib.core import errors
+from gaitlib.io import trial as gio
 from tests.conftest import write_synthetic_c3d
 
 
@@ -185,19 +186,19 @@ def test_missing_file(tmp_path):
 def test_not_a_c3d(tmp_path):
     bad = tmp_path / "text.c3d"
     bad.write_text("x" * 2000)
-    with pytest.raises(gio.C3DReadError, match="not a C3D"):
+    with pytest.raises(errors.C3DReadError, match="not a C3D"):
         gio.load_trial(bad)
 
 
 def test_truncated_c3d(tmp_path, trial_file):
     bad = tmp_path / "truncated.c3d"
     bad.write_bytes(trial_file.read_bytes()[:40_000])
-    with pytest.raises(gio.C3DReadError):
+    with pytest.raises(errors.C3DReadError):
         gio.load_trial(bad)
 
 
 def test_missing_required_markers_are_listed(trial_file):
-    with pytest.raises(gio.MissingMarkersError) as err:
+    with pytest.raises(errors.MissingMarkersError) as err:
         gio.load_trial(trial_file, required_markers=["LASIS", "LTOE", "RTOE"])
     assert err.value.missing == ("LTOE", "RTOE")
     assert "LTOE" in str(err.value) and "RTOE" in str(err.value)
@@ -221,7 +222,7 @@ def test_short_gap_filled_by_spline(modified_c3d, trial):
 
 def test_long_gap_refused_with_marker_and_frames(modified_c3d):
     path = modified_c3d(lambda c: _set_gap(c, "RHEE", 400, 450))
-    with pytest.raises(gio.MarkerGapError, match=r"RHEE frames 400-450"):
+    with pytest.raises(errors.MarkerGapError, match=r"RHEE frames 400-450"):
         gio.load_trial(path, long_gaps="error")
     assert gio.load_trial(path, max_gap_frames=60).filled_gaps["RHEE"] == [(400, 450)]
     kept = gio.load_trial(path)  # default: kept as NaN and reported, never invented
@@ -231,7 +232,7 @@ def test_long_gap_refused_with_marker_and_frames(modified_c3d):
 
 def test_gap_at_trial_start_refused(modified_c3d):
     path = modified_c3d(lambda c: _set_gap(c, "C7", 0, 2))
-    with pytest.raises(gio.MarkerGapError, match="C7 frames 0-2"):
+    with pytest.raises(errors.MarkerGapError, match="C7 frames 0-2"):
         gio.load_trial(path, long_gaps="error")
     assert gio.load_trial(path).unfilled_gaps == {"C7": [(0, 2)]}
 
@@ -240,7 +241,7 @@ def test_unknown_point_units(modified_c3d):
     def edit(c):
         c["parameters"]["POINT"]["UNITS"]["value"] = ["furlong"]
 
-    with pytest.raises(gio.UnitError, match="furlong"):
+    with pytest.raises(errors.UnitError, match="furlong"):
         gio.load_trial(modified_c3d(edit))
 
 
@@ -248,7 +249,7 @@ def test_plates_without_corners(modified_c3d):
     def edit(c):
         c["parameters"]["FORCE_PLATFORM"]["CORNERS"]["value"] = np.zeros((3, 4, 2))
 
-    with pytest.raises(gio.ForcePlateError, match="CORNERS"):
+    with pytest.raises(errors.ForcePlateError, match="CORNERS"):
         gio.load_trial(modified_c3d(edit))
 
 
@@ -259,5 +260,5 @@ def test_missing_subject_mass(tmp_path):
     path = write_synthetic_c3d(tmp_path / "nomass.c3d", markers_mm=markers, mass_kg=None)
     trial = gio.load_trial(path)
     assert trial.subject.mass_kg is None and trial.plates == ()
-    with pytest.raises(gio.MissingSubjectDataError, match="body mass"):
+    with pytest.raises(errors.MissingSubjectDataError, match="body mass"):
         trial.subject.require_mass()

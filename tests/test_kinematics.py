@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gaitlib.kinematics import (
+from gaitlib.protocols.joint_centres import (
     DegenerateGeometryError,
     JointCentres,
     MissingMarkersError,
@@ -30,7 +30,7 @@ from gaitlib.kinematics import (
     joint_centres,
     segment_lengths,
 )
-from gaitlib.markersets import load_markerset
+from gaitlib.protocols.markersets import load_markerset
 
 N = 6  # frames
 TOL = 1e-9
@@ -414,7 +414,7 @@ def test_nearest_rotation_equals_the_svd_polar_factor():
     give U Vᵀ of the SVD, on seeded random rotations perturbed by 1e-9 and by 1e-2."""
     import pinocchio as pin
 
-    from gaitlib.kinematics import nearest_rotation
+    from gaitlib.protocols.joint_centres import nearest_rotation
 
     rng = np.random.default_rng(31)
     R = np.array([pin.exp3(w) for w in rng.normal(size=(200, 3))])

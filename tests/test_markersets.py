@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import gaitlib.markersets as markersets
-from gaitlib.kinematics import evaluate_rules, joint_centres
-from gaitlib.markersets import (
+import gaitlib.protocols.markersets as markersets
+from gaitlib.protocols.joint_centres import evaluate_rules, joint_centres
+from gaitlib.protocols.markersets import (
     FIXES,
     MarkerSet,
     MarkerSetError,
@@ -20,7 +20,7 @@ from gaitlib.markersets import (
     load_markerset,
 )
 
-TABLES = Path(markersets.__file__).parent / "tables" / "markersets"
+TABLES = Path(markersets.__file__).parents[1] / "tables" / "markersets"
 HBM2_LABELS = (
     "LASIS RASIS LPSIS RPSIS LLTHI LLEK LMEK LLSHA LLM LMM LHEE LMT2 LMT5 "
     "RLTHI RLEK RMEK RLSHA RLM RMM RHEE RMT2 RMT5 C7 T10 XIPH JN"

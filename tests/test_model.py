@@ -1,4 +1,4 @@
-"""Tests of gaitlib.model against hand computations and Pinocchio's own algorithms."""
+"""Tests of gaitlib.body.model against hand computations and Pinocchio's own algorithms."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from gaitlib.anthropometry import (
+from gaitlib.body.anthropometry import (
     TRIAL_2D_RULES,
     SegmentBSP,
     UnknownSegmentError,
@@ -19,13 +19,11 @@ from gaitlib.anthropometry import (
     thesis_table_3_5,
     trial_geometry,
 )
-from gaitlib.model import (
+from gaitlib.body.model import (
     JointType,
     ModelSpec,
     ModelSpecError,
     SegmentSpec,
-    angles_from_rotation,
-    angular_velocity_map,
     build_model,
     build_thesis_2d_model,
     build_thesis_3d_model,
@@ -33,9 +31,9 @@ from gaitlib.model import (
     build_trial_model,
     configuration_from_absolute_angles,
     reference_configuration,
-    rotation_from_angles,
     thesis_3d_spec,
 )
+from gaitlib.core.rotations import angles_from_rotation, angular_velocity_map, rotation_from_angles
 
 RNG = np.random.default_rng(20240611)
 
@@ -295,9 +293,14 @@ def test_planar_equivalent_natural_ida_matches_rnea(which: str) -> None:
     """Natural-coordinates IDA on the library's own 2D models equals Pinocchio's RNEA."""
     from reference import SumOfSines
 
-    from gaitlib import natural as nat
-    from gaitlib.anthropometry import TRIAL_2D_RULES, bsp_2d_from_3d, bsp_thesis_3d, bsp_trial, trial_geometry
-    from gaitlib.model import build_thesis_2d_model, build_trial_2d_model, planar_equivalent, reference_configuration
+    from gaitlib.body import natural as nat
+    from gaitlib.body.anthropometry import TRIAL_2D_RULES, bsp_2d_from_3d, bsp_thesis_3d, bsp_trial, trial_geometry
+    from gaitlib.body.model import (
+        build_thesis_2d_model,
+        build_trial_2d_model,
+        planar_equivalent,
+        reference_configuration,
+    )
 
     if which == "thesis":
         m = build_thesis_2d_model(bsp_2d_from_3d(bsp_thesis_3d()))
@@ -319,17 +322,22 @@ def test_planar_equivalent_natural_ida_matches_rnea(which: str) -> None:
 
 
 def test_planar_equivalent_rejects_3d_model() -> None:
-    from gaitlib.anthropometry import bsp_thesis_3d
-    from gaitlib.model import ModelSpecError, build_thesis_3d_model, planar_equivalent
+    from gaitlib.body.anthropometry import bsp_thesis_3d
+    from gaitlib.body.model import ModelSpecError, build_thesis_3d_model, planar_equivalent
 
     with pytest.raises(ModelSpecError, match="not a sagittal"):
         planar_equivalent(build_thesis_3d_model(bsp_thesis_3d()))
 
 
 def test_formulation_agreement_and_kinetic_energy_helpers() -> None:
-    from gaitlib.anthropometry import bsp_2d_from_3d, bsp_thesis_3d
-    from gaitlib.model import (SmoothMotion, build_thesis_2d_model, element_kinetic_energies, formulation_agreement,
-                               reference_configuration)
+    from gaitlib.body.anthropometry import bsp_2d_from_3d, bsp_thesis_3d
+    from gaitlib.body.model import (
+        SmoothMotion,
+        build_thesis_2d_model,
+        element_kinetic_energies,
+        formulation_agreement,
+        reference_configuration,
+    )
 
     b3 = bsp_thesis_3d()
     m = build_thesis_2d_model(bsp_2d_from_3d(b3))

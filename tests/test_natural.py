@@ -1,4 +1,4 @@
-"""Tests of :mod:`gaitlib.natural` against independent truths (Pinocchio, hand calculations)."""
+"""Tests of :mod:`gaitlib.body.natural` against independent truths (Pinocchio, hand calculations)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from reference import (
     seven_segment_spec,
 )
 
-from gaitlib import natural as nat
+from gaitlib.body import natural as nat
 
 MODELS = {
     "leg_hat_7": (seven_segment_spec, seven_segment_reference_pose),

@@ -1,12 +1,14 @@
-"""gaitlib.pipeline on the real trial: the chain's claims checked against independent truth."""
+"""gaitlib.kinetics.pipeline on the real trial: the chain's claims checked against independent truth."""
 
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from gaitlib import pipeline as P
-from gaitlib.pig import PIG_SAGITTAL
+from gaitlib.kinetics import plate_agreement, plates as P_plates, pipeline as P
+from gaitlib.studies import pig as P_pig
+from gaitlib.motion import events as P_events
+from gaitlib.studies.pig import PIG_SAGITTAL
 
 
 def test_cfp_foot_wrenches_leave_no_root_wrench(trial_ida):
@@ -19,7 +21,7 @@ def test_cfp_foot_wrenches_leave_no_root_wrench(trial_ida):
 
 def test_raw_plates_do_leave_a_root_wrench(trial_ida):
     """The same with the measured plates is not consistent (the residual the thesis removes)."""
-    from gaitlib.dynamics import joint_torques
+    from gaitlib.kinetics.inverse_dynamics import joint_torques
 
     tau = joint_torques(trial_ida.model, trial_ida.motion, trial_ida.plates)
     assert np.sqrt(np.nanmean(tau[:, 2] ** 2)) > 5.0  # N, vertical residual
@@ -42,30 +44,30 @@ def test_ida_total_matches_newton_for_the_centre_of_mass(trial_ida):
 def test_total_wrench_agrees_with_plates_like_the_thesis(trial_ida):
     """Single-support RMSE of the kinematic total wrench vs the plate sum: same order as the
     thesis (Fz 24.1 N, My 14.9 N·m, Mz 3.2 N·m for an 85 kg subject)."""
-    tab = P.total_wrench_table(trial_ida)
+    tab = plate_agreement.total_wrench_table(trial_ida)
     ss = tab["single_support"]
     assert len(tab["per_stride"]) == 10
     assert ss["Fz"]["mean"] < 30.0 and ss["My"]["mean"] < 20.0 and ss["Mz"]["mean"] < 5.0
 
 
 def test_cfp_beats_sta_on_most_components(trial_ida):
-    tab = P.sharing_rmse_table(trial_ida)
+    tab = plate_agreement.sharing_rmse_table(trial_ida)
     assert tab["cfp"]["n_double_supports"] >= 5
-    wins = sum(tab["cfp"][role][c] < tab["sta"][role][c] for role in ("trailing", "leading") for c in P.COMPONENTS)
+    wins = sum(tab["cfp"][role][c] < tab["sta"][role][c] for role in ("trailing", "leading") for c in plate_agreement.COMPONENTS)
     assert wins >= 10  # of 12
 
 
 def test_pig_conventions_give_positive_correlation(trial_ida):
-    """With the sign conventions of gaitlib.pig, our bottom-up moments correlate positively
+    """With the sign conventions of gaitlib.studies.pig, our bottom-up moments correlate positively
     with Plug-in-Gait's at every joint (a wrong sign would make r negative)."""
-    cmp = P.pig_comparison(trial_ida)
+    cmp = P_pig.pig_comparison(trial_ida)
     for joint in PIG_SAGITTAL:
         assert cmp["bottom_up_plates"][joint]["r"] > 0.5
     assert cmp["ours"]["ankle"]["r"] > 0.9
 
 
 def test_no_plates_refuses_cfp_and_allows_sta(trial):
-    with pytest.raises(P.NoPlatesError, match="only STA"):
+    with pytest.raises(P_plates.NoPlatesError, match="only STA"):
         P.run_ida(replace(trial, plates=()))
     res = P.run_ida(replace(trial, plates=()), methods=("sta",))
     assert np.nanmax(np.abs(res.torques["sta"][:, :6])) < 1e-8
@@ -86,9 +88,9 @@ def test_resampled_ida_at_1ms_matches_the_frames_and_stays_consistent(trial_ida)
 def test_refined_events_sit_on_the_plate_threshold(trial):
     """Matched events move onto the 20 N crossing of their foot's plate; the others move by
     the median offset of their kind (stored foot offs are early by ~16–25 ms)."""
-    from gaitlib import events as E
+    from gaitlib.motion import events as E
 
-    refined = P.refine_events_with_plates(trial)
+    refined = P_events.refine_events_with_plates(trial)
     assert len(refined) == len(trial.events)
     feet = {side: k for k, side in E.plate_feet(trial).items()}
     t = trial.analog_time_s
@@ -104,7 +106,7 @@ def test_refined_events_sit_on_the_plate_threshold(trial):
 
 
 def test_uncertainty_reference_agrees_with_the_3d_ida(trial, trial_ida):
-    from gaitlib import uncertainty as U
+    from gaitlib.studies import uncertainty as U
 
     cmp = U.reference_vs_3d(U.prepare_study(trial), trial_ida)
     assert all(cmp[k]["r"] > 0.9 for k in ("M1", "M2", "M3"))
@@ -124,10 +126,10 @@ def test_thesis_window_table_against_a_direct_computation(trial_ida):
     """Each window is single → double → single support, and its RMSE equals G̃ against the
     two plates moved by hand to the ground projection of J1."""
     res = trial_ida
-    wins = P.thesis_windows(res)
+    wins = plate_agreement.thesis_windows(res)
     assert len(wins) >= 15 and all((a.kind, b.kind, c.kind) == ("single", "double", "single") for a, b, c in wins)
     assert all(a.end_s == b.start_s and b.end_s == c.start_s for a, b, c in wins)
-    tab = P.total_wrench_thesis_window(res)
+    tab = plate_agreement.total_wrench_thesis_window(res)
     gp = res.ida.lumbar_m * [1.0, 1.0, 0.0]
     g = np.hstack([res.ida.total.force_N, res.ida.total.moment_Nm + np.cross(res.ida.lumbar_m - gp, res.ida.total.force_N)])
     p = _plate_about(res.plates["left"], gp) + _plate_about(res.plates["right"], gp)
@@ -136,7 +138,7 @@ def test_thesis_window_table_against_a_direct_computation(trial_ida):
     for a, _, c in wins:
         m = (t >= a.start_s) & (t <= c.end_s)
         rows.append(_rmse_by_hand(p[m], g[m]))
-    np.testing.assert_allclose([tab["mean"][c] for c in P.COMPONENTS], np.mean(rows, axis=0), rtol=1e-10)
+    np.testing.assert_allclose([tab["mean"][c] for c in plate_agreement.COMPONENTS], np.mean(rows, axis=0), rtol=1e-10)
     assert tab["n_windows"] == len(wins)
 
 
@@ -144,9 +146,9 @@ def test_table_4_1_uses_frames_where_the_stance_foot_is_alone(trial_ida):
     """On the chosen frames the swinging foot's plate carries < 20 N, and the stance foot's plate
     carries (nearly) all of the vertical load; the table equals a direct computation."""
     res = trial_ida
-    clean = P.clean_single_supports(res)
+    clean = plate_agreement.clean_single_supports(res)
     assert len(clean) >= 15
-    t41 = P.table_4_1_rmse(res)
+    t41 = plate_agreement.table_4_1_rmse(res)
     by_side = {"left": [], "right": []}
     for ph, m in clean:
         swing = "left" if ph.stance == "right" else "right"
@@ -157,7 +159,7 @@ def test_table_4_1_uses_frames_where_the_stance_foot_is_alone(trial_ida):
         by_side[ph.stance].append(_rmse_by_hand(_plate_about(res.plates[ph.stance], ankle)[m], g[m]))
     for side, rows in by_side.items():
         assert t41["n_phases"][side] == len(rows)
-        np.testing.assert_allclose([t41[side][c] for c in P.COMPONENTS], np.mean(rows, axis=0), rtol=1e-10)
+        np.testing.assert_allclose([t41[side][c] for c in plate_agreement.COMPONENTS], np.mean(rows, axis=0), rtol=1e-10)
 
 
 def test_plate_lag_option_shifts_the_plates_by_one_frame(trial, trial_ida):
@@ -184,7 +186,7 @@ def test_torques_in_lab_project_back_on_our_own_axes(trial_ida):
     """Rotating our lab-frame hip torque onto our own thigh frame's Y axis gives back our_sagittal."""
     import pinocchio as pin
 
-    from gaitlib import pig
+    from gaitlib.studies import pig
 
     res = trial_ida
     tau = res.torques["cfp"]
@@ -201,7 +203,7 @@ def test_torques_in_lab_project_back_on_our_own_axes(trial_ida):
 def test_pig_like_for_like_comparison(trial_ida):
     """In PiG's frames, against filtered PiG, over clean single supports, our raw-plate moments
     match PiG's closely (r > 0.95 everywhere) — better than in our frames over whole strides."""
-    pc = P.pig_comparison(trial_ida)
+    pc = P_pig.pig_comparison(trial_ida)
     ss = pc["single_support"]
     assert ss["n_frames"] > 500
     for j in PIG_SAGITTAL:
@@ -213,8 +215,8 @@ def test_pig_like_for_like_comparison(trial_ida):
 def test_double_support_curves_mirror_the_left_foot(trial_ida):
     """A left foot's Fy, Mx, Mz are negated (reflection in the sagittal plane); Fx, Fz, My and
     every right-foot curve are unchanged."""
-    raw = P.double_support_curves(trial_ida, role="trailing", mirror_left=False)
-    mir = P.double_support_curves(trial_ida, role="trailing")
+    raw = plate_agreement.double_support_curves(trial_ida, role="trailing", mirror_left=False)
+    mir = plate_agreement.double_support_curves(trial_ida, role="trailing")
     sides = [ph.trailing for ph in trial_ida.sharing["cfp"].shared
              if all(ph in s.shared for s in trial_ida.sharing.values())]
     assert "left" in sides and "right" in sides

@@ -10,11 +10,18 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from gaitlib import consistency as C
-from gaitlib.kinematics import MissingParametersError
-from gaitlib.markersets import available_markersets, load_markerset
-from gaitlib.protocol import ProtocolError, UnknownProtocolError, available_protocols, detect_protocol, load_protocol
-from gaitlib.subject import BSPError, bsp_for_protocol, protocol_parameters
+from gaitlib.body import subject as C_subject
+from gaitlib.motion import markers as C_markers, consistency as C
+from gaitlib.protocols.joint_centres import MissingParametersError
+from gaitlib.protocols.markersets import available_markersets, load_markerset
+from gaitlib.protocols.protocol import (
+    ProtocolError,
+    UnknownProtocolError,
+    available_protocols,
+    detect_protocol,
+    load_protocol,
+)
+from gaitlib.body.subject import BSPError, bsp_for_protocol, protocol_parameters
 
 LIB = Path(__file__).resolve().parents[1] / "gaitlib"
 
@@ -84,7 +91,7 @@ def test_chord_knee_is_half_width_medial_with_a_right_angle():
     hip = np.array([[0.0, 0.0, 0.9]])
     kne = hip + np.array([[0.02, -0.06, -0.42]]) + rng.normal(0, 0.01, (1, 3))
     thi = 0.5 * (hip + kne) + np.array([[0.03, -0.08, 0.0]])
-    from gaitlib.kinematics import evaluate_rules
+    from gaitlib.protocols.joint_centres import evaluate_rules
 
     rules = {k: ms.rules[k] for k in ("RK_d", "RK_e1", "RK_a", "RK_p")}
     rules["K"] = ms.rules["J12"]
@@ -116,8 +123,8 @@ def test_parameters_from_processing_options_defaults_and_estimates(fullbody_tria
 def test_generic_model_reproduces_measured_offsets(fullbody_trial):
     """The subject model's joint offsets are the medians of the marker-derived ones: at a
     frame where the rules are exactly rigid the model frames put the knee where the rules do."""
-    targets, centres = C.joint_targets(fullbody_trial, filter="none")
-    sub = C.fit_subject_model(fullbody_trial, targets, centres)
+    targets, centres = C_markers.joint_targets(fullbody_trial, filter="none")
+    sub = C_subject.fit_subject_model(fullbody_trial, targets, centres)
     m = sub.model
     assert (m.nv, m.njoints - 1) == (57, 18)
     assert pin.computeTotalMass(m) == pytest.approx(85.8, rel=1e-6)
@@ -133,11 +140,11 @@ def test_generic_model_reproduces_measured_offsets(fullbody_trial):
 
 def test_bsp_sources_and_file_validation(tmp_path, fullbody_trial):
     p = load_protocol("pig_full")
-    targets, centres = C.joint_targets(fullbody_trial, filter="none")
-    sub = C.fit_subject_model(fullbody_trial, targets, centres, bsp="thesis_table_3_4")
+    targets, centres = C_markers.joint_targets(fullbody_trial, filter="none")
+    sub = C_subject.fit_subject_model(fullbody_trial, targets, centres, bsp="thesis_table_3_4")
     assert pin.computeTotalMass(sub.model) == pytest.approx(73.999, abs=1e-3)  # as printed
     with pytest.raises(BSPError, match="thesis Table 3.4 has no segment for hat"):
-        C.fit_subject_model(fullbody_trial, targets, centres, protocol="pig_lower", bsp="thesis_table_3_4")
+        C_subject.fit_subject_model(fullbody_trial, targets, centres, protocol="pig_lower", bsp="thesis_table_3_4")
     bad = tmp_path / "bsp.toml"
     bad.write_text("[segments.pelvis]\nmass_kg = 10\ncom_m = [0, 0]\ninertia_kgm2 = [1, 1, 1]\n")
     with pytest.raises(BSPError, match="no \\[segments.<body>\\] for torso"):
@@ -156,9 +163,9 @@ def test_gappy_and_unlabelled_markers_do_not_block(fullbody_trial):
     mostly empty. The trial loads, the thorax is held (not invented) there, the rest is solved."""
     assert not any(lab.startswith("*") for lab in fullbody_trial.labels)
     assert fullbody_trial.unfilled_gaps["C7"] == [(187, 203)]
-    targets, centres = C.joint_targets(fullbody_trial, filter="ssa")
+    targets, centres = C_markers.joint_targets(fullbody_trial, filter="ssa")
     assert np.isnan(targets.axes["T"][190:]).all() and np.isfinite(targets.axes["T"][:187]).all()
-    sub = C.fit_subject_model(fullbody_trial, targets, centres)
+    sub = C_subject.fit_subject_model(fullbody_trial, targets, centres)
     res = C.solve_consistency(sub.model, targets, sub.targets)
     assert res.undetermined["torso"][187:].all() and not res.undetermined["torso"][:187].any()
     assert res.converged.all() and np.nanmedian(res.residual_rms_m) < 0.005
@@ -167,7 +174,7 @@ def test_gappy_and_unlabelled_markers_do_not_block(fullbody_trial):
 def test_lab_frame_from_sacrum_alone(tmp_path):
     from conftest import write_synthetic_c3d
 
-    from gaitlib.io import load_trial
+    from gaitlib.io.trial import load_trial
 
     # walking along C3D −Y, Z up: forward = −Y, left = +X
     markers = {name: np.tile(np.array(xyz, float), (5, 1)) for name, xyz in
@@ -186,14 +193,14 @@ def test_unknown_protocol_and_builder():
 def test_vaughan_bsp_legs_from_the_regressions(fullbody_trial):
     """--bsp vaughan: leg masses are Vaughan et al. (1992) evaluated on the given Table 3.2
     measurements and the measured lengths; the rest shares the remaining mass."""
-    from gaitlib.anthropometry import Measurement, Subject, vaughan_lower_limb
+    from gaitlib.body.anthropometry import Measurement, Subject, vaughan_lower_limb
 
-    targets, centres = C.joint_targets(fullbody_trial, filter="none")
+    targets, centres = C_markers.joint_targets(fullbody_trial, filter="none")
     with pytest.raises(BSPError, match="A5, A6, A9, A10"):
-        C.fit_subject_model(fullbody_trial, targets, centres, bsp="vaughan")
+        C_subject.fit_subject_model(fullbody_trial, targets, centres, bsp="vaughan")
     meas = {"A5": 0.52, "A6": 0.51, "A9": 0.38, "A10": 0.37, "A15": 0.08, "A16": 0.08, "A17": 0.07,
             "A18": 0.07, "A19": 0.10, "A20": 0.10}
-    sub = C.fit_subject_model(fullbody_trial, targets, centres, bsp="vaughan", measurements=meas)
+    sub = C_subject.fit_subject_model(fullbody_trial, targets, centres, bsp="vaughan", measurements=meas)
     assert sub.bsp.total_mass_kg == pytest.approx(fullbody_trial.subject.mass_kg, rel=1e-12)
     lengths = sub.side_lengths_m
     vals = {"A1": fullbody_trial.subject.mass_kg, **meas, "A3": lengths["thigh_r"], "A4": lengths["thigh_l"], "A7": lengths["shank_r"],
@@ -220,15 +227,15 @@ def synthetic_walk(tmp_path_factory, trial, fullbody_trial):
 
 
 def _synthetic_markers(tmp_path, trial, fullbody_trial, protocol, *, drop=()):
-    """A short synthetic walk of ``protocol`` (:func:`gaitlib.synthetic.make_synthetic_trial`),
+    """A short synthetic walk of ``protocol`` (:func:`gaitlib.studies.synthetic.make_synthetic_trial`),
     loaded back: HBM2 placed from the real trial, the Plug-in-Gait sets from the full-body
     walk (which has the optional medial markers MEC/MMA), thesis37 from its template.
     ``drop``: template labels left out."""
     import warnings
 
-    from gaitlib.errors import GaitlibWarning
-    from gaitlib.io import load_trial
-    from gaitlib.synthetic import make_synthetic_trial, template_cloud
+    from gaitlib.core.errors import GaitlibWarning
+    from gaitlib.io.trial import load_trial
+    from gaitlib.studies.synthetic import make_synthetic_trial, template_cloud
 
     source = trial if protocol == "hbm2" else fullbody_trial
     frame = {lab: source.marker(lab)[100] for lab in source.labels}
@@ -272,8 +279,8 @@ def test_swapped_lateral_medial_pair_is_named_in_every_protocol(synthetic_walk, 
     both markers, once a lateral/medial pair's labels are exchanged."""
     import warnings
 
-    from gaitlib.checks import check_lateral_medial
-    from gaitlib.errors import PlausibilityError
+    from gaitlib.io.checks import check_lateral_medial
+    from gaitlib.core.errors import PlausibilityError
 
     walk = synthetic_walk(protocol)
     resolved = load_protocol(protocol).resolve(walk.labels)
@@ -291,7 +298,7 @@ def test_lateral_medial_check_is_skipped_without_medial_markers(tmp_path, trial,
     the left/right lateral markers of the knees are exchanged; the tables say why."""
     import warnings
 
-    from gaitlib.checks import check_lateral_medial
+    from gaitlib.io.checks import check_lateral_medial
 
     medial = ("LMEC", "RMEC", "LMMA", "RMMA")
     walk = _synthetic_markers(tmp_path, trial, fullbody_trial, "pig_lower", drop=medial)

@@ -1,4 +1,4 @@
-"""gaitlib.realtime: the local polynomial fit against exact polynomials, and the streaming
+"""gaitlib.apps.streaming: the local polynomial fit against exact polynomials, and the streaming
 IDA against the offline chain on the real trial."""
 
 from __future__ import annotations
@@ -7,9 +7,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from gaitlib import cli
-from gaitlib.io import load_trial
-from gaitlib.realtime import (
+from gaitlib.apps import cli
+from gaitlib.io.trial import load_trial
+from gaitlib.apps.streaming import (
     StreamError,
     StreamingIDA,
     accuracy_against_offline,
@@ -262,14 +262,14 @@ def raw_targets(trial):
     the compiled rules and the per-frame consistency)."""
     from dataclasses import replace
 
-    from gaitlib.consistency import joint_targets
+    from gaitlib.motion.markers import joint_targets
 
     return joint_targets(replace(trial, markers_m=trial.markers_m[:120]), filter="none")[0]
 
 
 def test_compiled_rules_equal_the_offline_rules(stream, trial, raw_targets):
     """The rules compiled to float code give the joint centres and (orthonormalised) axes of
-    :func:`gaitlib.consistency.joint_targets` (filter none), frame by frame, to rounding."""
+    :func:`gaitlib.motion.markers.joint_targets` (filter none), frame by frame, to rounding."""
     rules = stream.rules
     for k in range(0, 120, 7):
         points, axes = rules(trial.markers_m[k])
@@ -289,7 +289,7 @@ def test_missing_marker_gives_nan_targets(stream, trial, trial_ida):
     """A gap (NaN marker) makes the targets that need it NaN, the others stay finite (the
     consistency then gives them zero weight, as Eq. 4.1 offline)."""
     markers = trial.markers_m[10].copy()
-    from gaitlib.consistency import resolve_protocol
+    from gaitlib.protocols.protocol import resolve_protocol
 
     markers[trial.labels.index(resolve_protocol(trial).label_of["RHEE"])] = np.nan
     points, axes = stream.rules(markers)
@@ -303,10 +303,10 @@ def test_missing_marker_gives_nan_targets(stream, trial, trial_ida):
 def test_frame_consistency_converges_to_the_batch_solve(stream, trial, raw_targets, trial_ida):
     """Iterated to convergence, the per-frame Gauss–Newton (world Jacobians from one
     computeJointJacobians) reaches the configuration of
-    :func:`gaitlib.consistency.solve_consistency` (per-target ``getFrameJacobian``); one step
+    :func:`gaitlib.motion.consistency.solve_consistency` (per-target ``getFrameJacobian``); one step
     from the constant-velocity prediction stays within 2e-3 (m, rad; measured 7.6e-4, a
     fraction of the marker noise) of it."""
-    from gaitlib.consistency import solve_consistency
+    from gaitlib.motion.consistency import solve_consistency
 
     model = trial_ida.model
     ref = solve_consistency(model, raw_targets, trial_ida.subject.targets).q
@@ -328,9 +328,9 @@ def test_frame_consistency_converges_to_the_batch_solve(stream, trial, raw_targe
 
 def test_state_from_independent_frame_matches_the_batch_formula(trial_ida):
     """The float one-frame map z, ż, z̈ → (q, v, a) equals
-    :func:`gaitlib.consistency.state_from_independent` (its Ṫ by central difference, error
+    :func:`gaitlib.motion.coordinates.state_from_independent` (its Ṫ by central difference, error
     O(h²)) on seeded random states."""
-    from gaitlib.consistency import state_from_independent
+    from gaitlib.motion.coordinates import state_from_independent
 
     model = trial_ida.model
     rng = np.random.default_rng(7)
@@ -346,9 +346,10 @@ def test_state_from_independent_frame_matches_the_batch_formula(trial_ida):
 
 
 def test_cfp_one_frame_equals_eq_4_8_over_arrays():
-    """The one-frame CFP equals :func:`gaitlib.sharing.share_cfp_two_plates` (Eq. 4.8), and
+    """The one-frame CFP equals :func:`gaitlib.kinetics.sharing.share_cfp_two_plates` (Eq. 4.8), and
     the two feet always add up to G̃."""
-    from gaitlib.sharing import Wrench, share_cfp_two_plates
+    from gaitlib.kinetics.sharing import share_cfp_two_plates
+    from gaitlib.kinetics.wrench import Wrench
 
     rng = np.random.default_rng(3)
     point = np.zeros((1, 3))
@@ -379,16 +380,16 @@ def test_stream_equals_the_offline_chain_with_the_same_filter(trial, trial_ida, 
 
 @pytest.mark.filterwarnings("ignore:.*centre of pressure is up to")  # the synthetic plates' split G̃
 def test_stream_recovers_the_torques_of_a_synthetic_walk(tmp_path, trial):
-    """Known answer: an HBM2 synthetic walk (:func:`gaitlib.synthetic.make_synthetic_trial`:
+    """Known answer: an HBM2 synthetic walk (:func:`gaitlib.studies.synthetic.make_synthetic_trial`:
     smooth seeded motion, exact plates, truth torques by RNEA) streamed with the subject model
     of the measured builder, each plate carrying its own foot (the synthetic plates carry the
     split G̃, whose centre of pressure need not lie under the foot). The stream's torques
     follow the truth within 2 % of each joint's peak torque over all shared frames (measured
     ≤ 1 %: the local cubic fit's bias on the smooth motion and the single Gauss–Newton step),
     and the root residual (the wrench left at the pelvis) is zero wherever a foot is loaded."""
-    from gaitlib.consistency import resolve_protocol
-    from gaitlib.pipeline import run_ida
-    from gaitlib.synthetic import make_synthetic_trial
+    from gaitlib.protocols.protocol import resolve_protocol
+    from gaitlib.kinetics.pipeline import run_ida
+    from gaitlib.studies.synthetic import make_synthetic_trial
 
     src = {lab: trial.marker(lab)[100] for lab in resolve_protocol(trial).label_of.values()}
     syn = make_synthetic_trial(tmp_path / "hbm2.c3d", "hbm2", src, mass_kg=55.3, height_m=1.72, duration_s=2.4,
@@ -421,8 +422,8 @@ def test_calibrated_stream_recovers_a_full_body_plug_in_gait_walk(tmp_path, full
     the offline chain 0.6–0.9 %), every joint within 15 % (the wrists, whose torques are
     tiny: 10 %), and the calibrated filter beats the local cubic fit at every joint (measured
     by about 2×)."""
-    from gaitlib.protocol import load_protocol
-    from gaitlib.synthetic import make_synthetic_trial
+    from gaitlib.protocols.protocol import load_protocol
+    from gaitlib.studies.synthetic import make_synthetic_trial
 
     label_of = load_protocol("pig_full").resolve(fullbody_trial.labels).label_of
     template = {lab: fullbody_trial.marker(lab)[100] for lab in label_of.values()}

@@ -2,8 +2,9 @@
 
 import pytest
 
-from gaitlib import events
-from gaitlib.results import read_results, rounded
+from gaitlib.motion import events
+from gaitlib.book.results import read_results
+from gaitlib.core.formatting import rounded
 
 
 def test_data_chapter_numbers_reproduced(trial):

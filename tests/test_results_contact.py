@@ -8,8 +8,8 @@ is cheap, and the chapter's numbers are checked against them and against the ben
 import numpy as np
 import pytest
 
-from gaitlib import contact as C
-from gaitlib.results import read_results
+from gaitlib.contact import spheres as C
+from gaitlib.book.results import read_results
 
 
 @pytest.fixture(scope="module")
@@ -112,7 +112,7 @@ def test_fda_numbers_come_from_the_benchmark(committed, bench):
 def test_fda_optimum_resimulates_to_its_stored_scores(tc, bench):
     """One EKF-controlled stance simulation (a few seconds): the stored FDA optimum gives the
     stored wrench NRMSE and tracking errors again."""
-    from gaitlib import foot_contact as FC
+    from gaitlib.contact import foot_contact as FC
 
     fda = bench["fda"]
     st = FC.stance(tc, fda["side"])

@@ -6,9 +6,10 @@ import math
 
 import pytest
 
-from gaitlib import simulation as sim
-from gaitlib.pipeline import run_ida
-from gaitlib.results import read_results, rounded
+from gaitlib.simulation import tracking as sim
+from gaitlib.kinetics.pipeline import run_ida
+from gaitlib.book.results import read_results
+from gaitlib.core.formatting import rounded
 
 
 @pytest.fixture(scope="module")

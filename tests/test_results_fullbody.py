@@ -5,11 +5,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from gaitlib import events
-from gaitlib.angles import compare_with_pig
-from gaitlib.pipeline import run_ida
-from gaitlib.protocol import detect_protocol
-from gaitlib.results import read_results, rounded
+from gaitlib.motion import events
+from gaitlib.motion.angles import compare_with_pig
+from gaitlib.kinetics.pipeline import run_ida
+from gaitlib.protocols.protocol import detect_protocol
+from gaitlib.book.results import read_results
+from gaitlib.core.formatting import rounded
 
 
 @pytest.fixture(scope="module")
@@ -49,9 +50,9 @@ def test_synthetic_recovery_claims(committed):
 
 
 def test_hbm2_clean_recovery_recomputed(committed, trial, tmp_path):
-    from gaitlib.io import load_trial
-    from gaitlib.protocol import load_protocol
-    from gaitlib.synthetic import make_synthetic_trial, recovery_errors
+    from gaitlib.io.trial import load_trial
+    from gaitlib.protocols.protocol import load_protocol
+    from gaitlib.studies.synthetic import make_synthetic_trial, recovery_errors
 
     tmpl = {lab: trial.marker(lab)[100] for lab in load_protocol("hbm2").resolve(trial.labels).label_of.values()}
     syn = make_synthetic_trial(tmp_path / "h.c3d", "hbm2", tmpl, mass_kg=55.3, height_m=1.72, duration_s=1.4)

@@ -3,9 +3,11 @@
 import numpy as np
 import pytest
 
-from gaitlib import pipeline
-from gaitlib.pig import PIG_SAGITTAL
-from gaitlib.results import read_results, rounded
+from gaitlib.kinetics import plate_agreement, pipeline
+from gaitlib.studies import pig, strides as pipeline_strides
+from gaitlib.studies.pig import PIG_SAGITTAL
+from gaitlib.book.results import read_results
+from gaitlib.core.formatting import rounded
 
 
 @pytest.fixture(scope="module")
@@ -14,26 +16,26 @@ def committed():
 
 
 def test_total_wrench_table_reproduced(trial_ida, committed):
-    tw = rounded(pipeline.total_wrench_table(trial_ida))
+    tw = rounded(plate_agreement.total_wrench_table(trial_ida))
     for k in ("single_support", "double_support"):
-        for c in pipeline.COMPONENTS:
+        for c in plate_agreement.COMPONENTS:
             assert committed["total_wrench_rmse"][k][c] == pytest.approx(tw[k][c]["mean"], rel=1e-8)
 
 
 def test_thesis_window_and_table_4_1_reproduced(trial_ida, committed):
-    tw = rounded(pipeline.total_wrench_thesis_window(trial_ida))
-    t41 = rounded(pipeline.table_4_1_rmse(trial_ida))
-    for c in pipeline.COMPONENTS:
+    tw = rounded(plate_agreement.total_wrench_thesis_window(trial_ida))
+    t41 = rounded(plate_agreement.table_4_1_rmse(trial_ida))
+    for c in plate_agreement.COMPONENTS:
         assert committed["total_wrench_rmse_thesis_window"][c] == pytest.approx(tw["mean"][c], rel=1e-8)
         for side in ("left", "right"):
             assert committed["table_4_1_rmse"][side][c] == pytest.approx(t41[side][c], rel=1e-8)
 
 
 def test_sharing_table_reproduced(trial_ida, committed):
-    sr = rounded(pipeline.sharing_rmse_table(pipeline.add_sharing(trial_ida, "sta_as_printed")))
+    sr = rounded(plate_agreement.sharing_rmse_table(pipeline.add_sharing(trial_ida, "sta_as_printed")))
     for m in ("cfp", "cfp1", "sta", "sta_as_printed"):
         for role in ("trailing", "leading"):
-            for c in pipeline.COMPONENTS:
+            for c in plate_agreement.COMPONENTS:
                 assert committed["sharing_rmse"][m][role][c] == pytest.approx(sr[m][role][c], rel=1e-8)
     assert committed["n_double_supports"]["shared_cfp"] == sr["cfp"]["n_double_supports"]
 
@@ -43,13 +45,13 @@ def test_residual_and_pig_reproduced(trial_ida, committed):
     ok = np.isfinite(tau).all(axis=1)
     assert committed["residual_root_wrench_max_after_cfp"] < 1e-8
     assert np.abs(tau[ok, :6]).max() < 1e-8
-    pc = rounded(pipeline.pig_comparison(trial_ida)["single_support"])
+    pc = rounded(pig.pig_comparison(trial_ida)["single_support"])
     assert committed["pig_comparison"]["n_frames"] == pc["n_frames"]
     for key in ("raw_plates", "cfp"):
         for j in PIG_SAGITTAL:
             assert committed["pig_comparison"][key][j]["r"] == pytest.approx(pc[key][j]["r"], rel=1e-8)
             assert committed["pig_comparison"][key][j]["rmse_Nm"] == pytest.approx(pc[key][j]["rmse_Nm"], rel=1e-8)
-    knee = rounded(pipeline.pig_knee_centre_offset_mm(trial_ida))
+    knee = rounded(pig.pig_knee_centre_offset_mm(trial_ida))
     assert committed["pig_knee_centre_anterior_mm"] == pytest.approx(knee, rel=1e-8)
 
 
@@ -62,11 +64,11 @@ def test_stride_csv_reproduced_and_physical(trial_ida, tmp_path):
     """results/ida_strides.csv (the per-stride download of the book) is what the library
     writes, and it obeys the physics of steady walking: a foot carries half the body weight on
     average over a complete stride, nothing in swing, and its stance peak lies near 1.1 BW."""
-    from gaitlib.results import RESULTS_DIR
+    from gaitlib.book.results import RESULTS_DIR
 
-    rows = pipeline.stride_curves(trial_ida)
+    rows = pipeline_strides.stride_curves(trial_ida)
     out = tmp_path / "strides.csv"
-    pipeline.write_stride_csv(rows, out)
+    pipeline_strides.write_stride_csv(rows, out)
     assert out.read_text(encoding="utf-8") == (RESULTS_DIR / "ida_strides.csv").read_text(encoding="utf-8")
     complete = 0
     for side in ("left", "right"):
@@ -94,7 +96,7 @@ def test_streaming_accuracy_reproduced(trial, trial_ida, committed):
     """The chapter's worst streamed component (% of range, against the offline CFP torques)
     for the calibrated filter and the local fit: reproduced by the library, and the same as
     the benchmark's (the replay is deterministic; a stale benchmark file fails here)."""
-    from gaitlib.realtime import StreamingIDA, accuracy_against_offline
+    from gaitlib.apps.streaming import StreamingIDA, accuracy_against_offline
 
     for key, filt in (("calibrated", "calibrated"), ("local_fit", "local_fit")):
         out = StreamingIDA.from_calibration(trial, filter=filt).replay(trial, progress=False)

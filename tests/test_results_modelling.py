@@ -5,10 +5,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from gaitlib import anthropometry as an
-from gaitlib import model as gm
-from gaitlib.kinematics import joint_centres
-from gaitlib.results import read_results, rounded
+from gaitlib.body import anthropometry as an
+from gaitlib.body import model as gm
+from gaitlib.protocols.joint_centres import joint_centres
+from gaitlib.book.results import read_results
+from gaitlib.core.formatting import rounded
 
 
 @pytest.fixture(scope="module")

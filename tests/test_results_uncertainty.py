@@ -3,8 +3,9 @@ reference ranges; the BSP statistics are checked for completeness and internal c
 
 import pytest
 
-from gaitlib import uncertainty as U
-from gaitlib.results import read_results, rounded
+from gaitlib.studies import uncertainty as U
+from gaitlib.book.results import read_results
+from gaitlib.core.formatting import rounded
 
 
 @pytest.fixture(scope="module")

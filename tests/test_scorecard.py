@@ -1,4 +1,4 @@
-"""gaitlib.scorecard: the claims table is complete and cited, every results key it names exists,
+"""gaitlib.book.scorecard: the claims table is complete and cited, every results key it names exists,
 verdicts follow their rules, and results/scorecard.json is rebuilt from the other results."""
 
 import json
@@ -7,8 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from gaitlib import scorecard as S
-from gaitlib.results import RESULTS_DIR, read_results, rounded
+from gaitlib.book import scorecard as S
+from gaitlib.book.results import RESULTS_DIR, read_results
+from gaitlib.core.formatting import rounded
 
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 
@@ -96,7 +97,7 @@ def test_scorecard_json_is_rebuilt_from_results():
 
 def test_intro_table_is_generated_from_the_stored_scorecard(tmp_path):
     """book/intro.md carries the scorecard as generated from results/scorecard.json; a stale
-    copy (or a hand edit) fails here. Refresh: python -m gaitlib.scorecard --intro book/intro.md"""
+    copy (or a hand edit) fails here. Refresh: python -m gaitlib.book.scorecard --intro book/intro.md"""
     intro = Path(__file__).resolve().parents[1] / "book" / "intro.md"
     sc = read_results("scorecard")
     table = S.intro_table(sc)

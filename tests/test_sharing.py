@@ -1,12 +1,11 @@
-"""gaitlib.sharing: wrench transport and the three double-support sharing rules."""
+"""gaitlib.kinetics.sharing: wrench transport and the three double-support sharing rules."""
 
 import numpy as np
 import pytest
 
-from gaitlib.sharing import (
+from gaitlib.kinetics.sharing import (
     STA_K1,
     STA_K2,
-    Wrench,
     share_cfp_one_plate,
     share_cfp_two_plates,
     share_sta,
@@ -14,6 +13,7 @@ from gaitlib.sharing import (
     sta_decay_law,
     sta_shape_functions,
 )
+from gaitlib.kinetics.wrench import Wrench
 
 N = 21
 T = np.linspace(1.0, 1.2, N)

@@ -1,10 +1,10 @@
-"""gaitlib.signal: SSA against its defining properties, spline derivatives against the exact
+"""gaitlib.motion.signal: SSA against its defining properties, spline derivatives against the exact
 derivatives of a known signal and against finite differences."""
 
 import numpy as np
 import pytest
 
-from gaitlib import signal
+from gaitlib.motion import signal
 
 
 def test_ssa_reproduces_a_signal_of_rank_two_exactly():

@@ -1,4 +1,4 @@
-"""Orchestration of the forward-dynamics experiment (gaitlib.simulation).
+"""Orchestration of the forward-dynamics experiment (gaitlib.simulation.tracking).
 
 The integrators themselves are tested in tests/test_fdyn.py (momentum and energy in free flight,
 agreement with solve_ivp Radau, Newton tangent against finite differences).  Here: on a
@@ -16,11 +16,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from gaitlib import simulation as sim
-from gaitlib.anthropometry import bsp_trial, trial_geometry
-from gaitlib.dynamics import Motion, inverse_dynamics
-from gaitlib.model import build_trial_model, reference_configuration
-from gaitlib.sharing import Wrench
+from gaitlib.simulation import tracking as sim
+from gaitlib.body.anthropometry import bsp_trial, trial_geometry
+from gaitlib.motion.coordinates import Motion
+from gaitlib.kinetics.inverse_dynamics import inverse_dynamics
+from gaitlib.body.model import build_trial_model, reference_configuration
+from gaitlib.kinetics.wrench import Wrench
 
 GEO = trial_geometry(1.72)
 

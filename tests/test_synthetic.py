@@ -8,10 +8,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from gaitlib.cli import main
-from gaitlib.io import load_trial
-from gaitlib.protocol import load_protocol
-from gaitlib.synthetic import GaitTiming, make_synthetic_trial, template_cloud
+from gaitlib.apps.cli import main
+from gaitlib.io.trial import load_trial
+from gaitlib.protocols.protocol import load_protocol
+from gaitlib.studies.synthetic import GaitTiming, make_synthetic_trial, template_cloud
 
 INNER = slice(5, -5)  # spline ends (50 ms) are not scored
 ORIGIN_DEPTH_M = 0.04  # AMTI-like sensor origin below the surface (C3D ORIGIN z = -40 mm)
@@ -107,7 +107,7 @@ def test_thesis37_runs_with_thesis_options_and_lab_axes(tmp_path, fullbody_trial
     assert summary["protocol"] == "thesis37" and summary["model"] == {"nv": 57, "segments": 18}
     assert summary["residual_root_wrench_max"] < 1e-8
     # rotate the distal-axes knee moment into the lab with the shank orientation
-    from gaitlib.pipeline import run_ida
+    from gaitlib.kinetics.pipeline import run_ida
 
     res = run_ida(load_trial(syn.path), protocol="thesis37", bsp="thesis_table_3_4", filter="none", methods=("cfp",))
     data = res.model.createData()

@@ -1,4 +1,4 @@
-"""gaitlib.uncertainty and the Bézier functions of gaitlib.signal."""
+"""gaitlib.studies.uncertainty and the Bézier functions of gaitlib.motion.signal."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from gaitlib import uncertainty as U
-from gaitlib.signal import bernstein_basis, bezier_derivative_coefficients, fit_bezier, fit_bezier_tolerance
+from gaitlib.studies import uncertainty as U
+from gaitlib.motion.signal import bernstein_basis, bezier_derivative_coefficients, fit_bezier, fit_bezier_tolerance
 
 
 # ----------------------------------------------------------------------------- Bézier

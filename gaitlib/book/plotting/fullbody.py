@@ -1,0 +1,135 @@
+"""Figures of the full-body chapter (notebooks/02b_fullbody): the subject's 18-segment model
+on its markers, consistency residuals, joint angles against Plug-in-Gait, full-body torques
+from kinematics only, and the synthetic recovery per protocol.
+
+Every function returns a closed :class:`matplotlib.figure.Figure`; lab axes of :mod:`gaitlib`
+(X forward, Y left, Z up); SI units unless labelled.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pinocchio as pin
+from matplotlib.figure import Figure
+
+from gaitlib.book.plotting.style import COLORS, SIDE_COLORS
+
+__all__ = ["consistency_residuals", "fullbody_model_on_markers", "joint_angles_vs_pig", "joint_torques_overview",
+           "synthetic_recovery"]
+
+_AXIS_COLORS = ("tab:red", "tab:green", "tab:blue")  # u, v, w
+
+
+def fullbody_model_on_markers(model: pin.Model, q: np.ndarray, markers_m: np.ndarray, *, title: str = "",
+                              axis_length_m: float = 0.08) -> Figure:
+    """The subject model at one frame: links between joint centres, every body's frame
+    (u red, v green, w blue) and the measured markers (grey), front and side views."""
+    data = model.createData()
+    pin.forwardKinematics(model, data, q)
+    fig = plt.figure(figsize=(9.0, 5.4))
+    for k, (elev, azim, name) in enumerate(((8, -90, "side (from the right)"), (8, 0, "front"))):
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        ax.scatter(*markers_m.T, s=5, color="0.6")
+        for j in range(2, model.njoints):
+            a, b = data.oMi[model.parents[j]].translation, data.oMi[j].translation
+            if model.names[j] in ("lumbar",):
+                continue
+            side = "right" if model.names[j].endswith("_r") else "left" if model.names[j].endswith("_l") else None
+            ax.plot(*np.vstack([a, b]).T, color=SIDE_COLORS.get(side, "k"), lw=1.6)
+        for j in range(1, model.njoints):
+            M = data.oMi[j]
+            for i in range(3):
+                ax.plot(*np.vstack([M.translation, M.translation + axis_length_m * M.rotation[:, i]]).T,
+                        color=_AXIS_COLORS[i], lw=0.9)
+        c = data.oMi[1].translation
+        ax.set(xlim=(c[0] - 0.9, c[0] + 0.9), ylim=(c[1] - 0.9, c[1] + 0.9), zlim=(0.0, 1.8),
+               xlabel="X fwd (m)", ylabel="Y left (m)", zlabel="Z up (m)", title=name)
+        ax.set_box_aspect((1, 1, 1))
+        ax.view_init(elev=elev, azim=azim)
+    fig.suptitle(title)
+    fig.tight_layout()
+    plt.close(fig)
+    return fig
+
+
+def consistency_residuals(t_s: np.ndarray, residual_m: np.ndarray, held: np.ndarray, *, title: str = "") -> Figure:
+    """RMS joint-centre residual of the consistency solve per frame (mm), frames where a
+    segment was held (a marker missing) shaded."""
+    fig, ax = plt.subplots(figsize=(7.5, 2.8))
+    ax.plot(t_s, 1000 * residual_m, color=COLORS["ours"], lw=1.2)
+    for a, b in _runs(held):
+        ax.axvspan(t_s[a], t_s[b], color="0.85", lw=0, label="segment held (marker missing)" if a == _runs(held)[0][0] else None)
+    ax.set(xlabel="time (s)", ylabel="RMS residual (mm)", title=title)
+    if held.any():
+        ax.legend(frameon=False, loc="upper left")
+    fig.tight_layout()
+    plt.close(fig)
+    return fig
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    idx = np.flatnonzero(np.diff(np.concatenate([[0], np.asarray(mask, np.int8), [0]])))
+    return [(int(a), int(b) - 1) for a, b in zip(idx[::2], idx[1::2])]
+
+
+def joint_angles_vs_pig(t_s: np.ndarray, curves: Mapping[tuple[str, str], tuple[np.ndarray, np.ndarray]],
+                        joints: Sequence[str] = ("hip", "knee", "ankle")) -> Figure:
+    """Sagittal joint angles, ours (solid) against Plug-in-Gait (dashed), per joint and side
+    (deg; hip and knee flexion, ankle dorsiflexion positive)."""
+    fig, axes = plt.subplots(1, len(joints), figsize=(10.0, 3.0), sharex=True)
+    for ax, joint in zip(axes, joints):
+        for side in ("left", "right"):
+            if (joint, side) not in curves:
+                continue
+            ours, pig = curves[(joint, side)]
+            ax.plot(t_s, ours, color=SIDE_COLORS[side], lw=1.4, label=f"ours {side}")
+            ax.plot(t_s, pig, color=SIDE_COLORS[side], lw=1.0, ls="--", label=f"Plug-in-Gait {side}")
+        label = "dorsiflexion (deg)" if joint == "ankle" else "flexion (deg)"
+        ax.set(title=joint, xlabel="time (s)", ylabel=label)
+    axes[0].legend(frameon=False, fontsize=7)
+    fig.tight_layout()
+    plt.close(fig)
+    return fig
+
+
+def joint_torques_overview(t_s: np.ndarray, moments: Mapping[str, np.ndarray], *, mass_kg: float, title: str = "") -> Figure:
+    """Joint moments (N·m/kg) of several joints, three components each (distal axes:
+    x = u, y = v medio-lateral, z = w long axis)."""
+    names = list(moments)
+    fig, axes = plt.subplots(2, (len(names) + 1) // 2, figsize=(11.0, 5.0), sharex=True)
+    for ax, name in zip(axes.flat, names):
+        m = moments[name] / mass_kg
+        for i, comp in enumerate("uvw"):
+            ax.plot(t_s, m[:, i], color=_AXIS_COLORS[i], lw=1.1, label=f"about {comp}")
+        ax.set(title=name, ylabel="N·m/kg")
+        ax.axhline(0, color="0.8", lw=0.6)
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)")
+    for ax in list(axes.flat)[len(names):]:
+        ax.set_visible(False)
+    axes.flat[0].legend(frameon=False, fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    plt.close(fig)
+    return fig
+
+
+def synthetic_recovery(table: Mapping[str, Mapping[str, float]], *, title: str = "") -> Figure:
+    """Largest joint-torque error per joint (% of that joint's peak) of each protocol's clean
+    synthetic trial, log scale, with the 1 % line."""
+    fig, ax = plt.subplots(figsize=(8.0, 3.2))
+    for k, (protocol, errs) in enumerate(table.items()):
+        names = list(errs)
+        ax.scatter(np.arange(len(names)) + 0.15 * k, [100 * errs[n] for n in names], s=16, label=protocol)
+    longest = max(table.values(), key=len)
+    ax.set_xticks(np.arange(len(longest)), list(longest), rotation=70, fontsize=7)
+    ax.set_yscale("log")
+    ax.axhline(1.0, color="k", lw=0.8, ls="--")
+    ax.set(ylabel="max error (% of peak)", title=title)
+    ax.legend(frameon=False, fontsize=8)
+    fig.tight_layout()
+    plt.close(fig)
+    return fig

@@ -1,0 +1,317 @@
+"""Figures of the inverse-dynamics chapter (analogues of thesis Figs. 4.2–4.15)."""
+
+from __future__ import annotations
+
+import warnings
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
+
+from gaitlib.book.plotting.style import COLORS, shade_double
+from gaitlib.motion.signal import SSAResult
+
+__all__ = [
+    "joint_moments_per_stride",
+    "sharing_double_support",
+    "speed_and_peers",
+    "ssa_filtering",
+    "streaming_vs_offline",
+    "ssa_spectra",
+    "segment_lengths_before_after",
+    "stride_moments_vs_pig",
+    "total_wrench_comparison",
+]
+
+_COMP = ("Fx (N)", "Fy (N)", "Fz (N)", "Mx (N·m)", "My (N·m)", "Mz (N·m)")
+
+
+def ssa_filtering(t_s: np.ndarray, raw_m: np.ndarray, ssa_m: np.ndarray, butter_m: np.ndarray,
+                  acc: dict[str, np.ndarray], *, label: str) -> Figure:
+    """Raw vs filtered position, their difference, and finite-difference accelerations of raw,
+    SSA and Butterworth signals (analogue of thesis Figs. 4.2, 4.4 and 4.5)."""
+    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    axes[0].plot(t_s, 1000 * raw_m, color="0.6", lw=2, label="raw")
+    axes[0].plot(t_s, 1000 * ssa_m, color=COLORS["cfp"], lw=1, label="SSA (L=10, r=2, 3 passes)")
+    axes[0].plot(t_s, 1000 * butter_m, color=COLORS["sta"], lw=1, ls="--", label="Butterworth 6 Hz")
+    axes[0].set_ylabel(f"{label} z (mm)")
+    axes[1].plot(t_s, 1000 * (raw_m - ssa_m), color=COLORS["cfp"], lw=1, label="raw − SSA")
+    axes[1].plot(t_s, 1000 * (raw_m - butter_m), color=COLORS["sta"], lw=1, ls="--", label="raw − Butterworth")
+    axes[1].set_ylabel("difference (mm)")
+    for name, a in acc.items():
+        col = {"raw": "0.6", "SSA": COLORS["cfp"], "Butterworth 6 Hz": COLORS["sta"]}.get(name, "k")
+        axes[2].plot(t_s, a, color=col, lw=1.5 if name == "raw" else 1, label=name)
+    axes[2].set_ylabel("z̈ by finite differences (m/s²)")
+    axes[2].set_xlabel("time (s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    plt.close(fig)
+    return fig
+
+
+def ssa_spectra(result: SSAResult, *, column: int = 0) -> Figure:
+    """Singular spectrum of each sequential SSA pass, log scale (analogue of Fig. 4.3)."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ev = result.eigenvalues[:, :, column]
+    for p in range(ev.shape[0]):
+        ax.semilogy(np.arange(1, ev.shape[1] + 1), ev[p], "o-", ms=4,
+                    label=f"pass {p + 1}: first 2 keep {100 * result.kept_fraction[p, column]:.4f} %")
+    ax.set(xlabel="component", ylabel="eigenvalue (m²)", title="Singular spectrum per SSA pass")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    plt.close(fig)
+    return fig
+
+
+def segment_lengths_before_after(t_s: np.ndarray, raw: dict[str, np.ndarray], model_lengths: dict[str, float]) -> Figure:
+    """Segment lengths from marker-derived joint centres vs the constant lengths of the
+    consistent model (analogue of Fig. 4.6)."""
+    fig, axes = plt.subplots(1, len(raw), figsize=(4 * len(raw), 3.5), sharey=False)
+    for ax, (name, L) in zip(np.atleast_1d(axes), raw.items()):
+        ax.plot(t_s, 1000 * L, color="0.5", lw=0.8, label="from markers (SSA-filtered)")
+        ax.axhline(1000 * model_lengths[name], color=COLORS["cfp"], lw=1.5, label="consistent model")
+        ax.set(title=name, xlabel="time (s)", ylabel="length (mm)")
+        ax.grid(alpha=0.3)
+    np.atleast_1d(axes)[0].legend(fontsize=8)
+    fig.tight_layout()
+    plt.close(fig)
+    return fig
+
+
+def total_wrench_comparison(t_s: np.ndarray, ida: np.ndarray, plates: np.ndarray, phases, *,
+                            t_range_s: tuple[float, float]) -> Figure:
+    """G̃ (IDA, from kinematics) against the sum of both plates, both about the ground
+    projection of the lumbar joint; double supports shaded (analogue of Fig. 4.8)."""
+    sel = (t_s >= t_range_s[0]) & (t_s <= t_range_s[1])
+    fig, axes = plt.subplots(2, 3, figsize=(13, 6), sharex=True)
+    for k, ax in enumerate(axes.T.ravel()):
+        i = [0, 3, 1, 4, 2, 5][k]
+        shade_double(ax, phases, *t_range_s)
+        ax.plot(t_s[sel], plates[sel, i], color=COLORS["plates"], lw=1.2, label="force plates")
+        ax.plot(t_s[sel], ida[sel, i], color=COLORS["ida"], lw=1.2, ls="--", label="IDA (kinematics)")
+        ax.set_ylabel(_COMP[i])
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)")
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    plt.close(fig)
+    return fig
+
+
+def sharing_double_support(curves: dict[str, list[np.ndarray]], *, side: str, title: str,
+                           highlight: int | None = None) -> Figure:
+    """One foot's wrench (moments about its ankle) over its double supports normalised to
+    0–100 % of the double support: each method's curves for every shared double support, all
+    drawn alike unless ``highlight`` names one (drawn bold; analogue of Figs. 4.13–4.14).
+
+    ``curves[method]`` is a list of (n_points, 6) arrays, one per double support; method keys
+    ``plates``, ``cfp``, ``cfp1``, ``sta``, ``sta_as_printed`` (dotted green). Left feet come
+    mirrored (:func:`gaitlib.kinetics.plate_agreement.double_support_curves`), so both sides read alike.
+    """
+    fig, axes = plt.subplots(2, 3, figsize=(13, 6), sharex=True)
+    mirrored = {1: "Fy (N, medial +)", 3: "Mx (N·m, left foot mirrored)", 5: "Mz (N·m, left foot mirrored)"}
+    colors = {"plates": COLORS["plates"], "cfp": COLORS["cfp"], "cfp1": "tab:pink", "sta": COLORS["sta"],
+              "sta_as_printed": COLORS["sta"]}
+    labels = {"plates": "force plate", "cfp": "CFP", "cfp1": "CFP, one plate", "sta": "STA (Ren's laws)",
+              "sta_as_printed": "STA as printed (Eq. 4.12)"}
+    styles = {"sta_as_printed": ":"}
+    for k, ax in enumerate(axes.T.ravel()):
+        i = [0, 3, 1, 4, 2, 5][k]
+        for method, rows in curves.items():
+            pct = np.linspace(0, 100, rows[0].shape[0])
+            for j, r in enumerate(rows):
+                bold = j == highlight
+                ax.plot(pct, r[:, i], color=colors[method], ls=styles.get(method, "-"), lw=1.6 if bold else 0.9,
+                        alpha=1.0 if bold or highlight is None and len(rows) == 1 else 0.55,
+                        label=labels[method] if j == 0 else None)
+        ax.set_ylabel(mirrored.get(i, _COMP[i]))
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("% of double support")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    plt.close(fig)
+    return fig
+
+
+def stride_moments_vs_pig(ours: dict[str, np.ndarray], pig: dict[str, np.ndarray]) -> Figure:
+    """Stride-normalised sagittal joint moments, mean ± SD over strides: ours vs Plug-in-Gait
+    (analogue of Fig. 4.15, with PiG in place of Winter's normative band). Positive =
+    extensor at hip and knee, plantarflexor at the ankle (internal moments)."""
+    fig, axes = plt.subplots(1, len(ours), figsize=(4.3 * len(ours), 3.6))
+    pct = None
+    for ax, joint in zip(axes, ours):
+        for name, data, col in (("Plug-in-Gait", pig[joint], COLORS["pig"]), ("ours (CFP)", ours[joint], COLORS["ours"])):
+            pct = np.linspace(0, 100, data.shape[1])
+            m, s = np.nanmean(data, axis=0), np.nanstd(data, axis=0)
+            ax.fill_between(pct, m - s, m + s, color=col, alpha=0.25, lw=0)
+            ax.plot(pct, m, color=col, lw=1.5, label=name)
+        ax.axhline(0, color="k", lw=0.5)
+        ax.set(title=joint, xlabel="% of stride", ylabel="moment (N·m)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    plt.close(fig)
+    return fig
+
+
+def pig_single_support_scatter(series: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]) -> Figure:
+    """Our sagittal moments against Plug-in-Gait's, frame by frame over the clean single
+    supports, one panel per joint: our model driven by the raw plates (black) and by CFP (red),
+    with the identity line. ``series[input][joint] = (ours, pig)`` in N·m (from
+    :func:`gaitlib.studies.pig.pig_comparison`, PiG's frames and filter)."""
+    joints = list(next(iter(series.values())))
+    fig, axes = plt.subplots(1, len(joints), figsize=(4.3 * len(joints), 4.0))
+    style = {"raw_plates": (COLORS["plates"], "our model, raw plates"), "cfp": (COLORS["cfp"], "our model, CFP")}
+    for ax, joint in zip(axes, joints):
+        lo, hi = np.inf, -np.inf
+        for key, by_joint in series.items():
+            ours, ref = by_joint[joint]
+            col, label = style.get(key, ("tab:blue", key))
+            ax.plot(ref, ours, ".", ms=2, color=col, alpha=0.5, label=label)
+            lo, hi = min(lo, ref.min(), ours.min()), max(hi, ref.max(), ours.max())
+        ax.plot([lo, hi], [lo, hi], color="0.5", lw=0.8)
+        ax.set(title=joint, xlabel="Plug-in-Gait (N·m)", ylabel="ours (N·m)", aspect="equal")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8, markerscale=4)
+    fig.tight_layout()
+    plt.close(fig)
+    return fig
+
+
+#: Sign that makes each sagittal moment (our convention: about the lab's left axis, internal,
+#: proximal on distal) extensor / plantarflexor positive, the gait-lab convention.
+_EXTENSOR_SIGN = {"hip": 1.0, "knee": -1.0, "ankle": 1.0}
+
+
+def joint_moments_per_stride(t_s: np.ndarray, moments_Nm: dict[tuple[str, str], np.ndarray],
+                             strides: dict[str, list], *, mass_kg: float, method: str = "cfp") -> Figure:
+    """Sagittal joint moments, stride-normalised per side, mean ± SD over the strides at each
+    % of the stride where at least three strides define the moment (CFP is undefined in the
+    double supports it skips): hip, knee, ankle (rows) × left, right (columns), N·m/kg on the
+    left axis and N·m on the right, extensor / plantarflexor positive.
+
+    Parameters
+    ----------
+    t_s : ndarray, shape (n,)
+    moments_Nm : dict
+        ``{(joint, side): (n,)}`` in our convention (:func:`gaitlib.studies.pig.our_sagittal`).
+    strides : dict
+        ``{side: [Stride, …]}`` (:func:`gaitlib.motion.events.strides`).
+    mass_kg : float
+    """
+    from gaitlib.motion.events import stride_normalised
+
+    joints = ("hip", "knee", "ankle")
+    fig, axes = plt.subplots(3, 2, figsize=(10, 8.2), sharex=True)
+    pct = np.linspace(0, 100, 101)
+    for c, side in enumerate(("left", "right")):
+        for r, joint in enumerate(joints):
+            ax = axes[r, c]
+            x = _EXTENSOR_SIGN[joint] * np.asarray(moments_Nm[(joint, side)]) / mass_kg
+            per = stride_normalised(x, t_s, strides[side])
+            n_def = np.isfinite(per).sum(axis=0)
+            with np.errstate(invalid="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                m, s = np.nanmean(per, axis=0), np.nanstd(per, axis=0)
+            m[n_def < 3], s[n_def < 3] = np.nan, np.nan
+            ax.fill_between(pct, m - s, m + s, color=COLORS[method], alpha=0.25, lw=0)
+            ax.plot(pct, m, color=COLORS[method], lw=1.5, label=f"{method.upper()}, mean ± SD")
+            n_complete = int(np.isfinite(per).all(axis=1).sum())
+            mean_off = float(np.mean([st.foot_off_s - st.start_s for st in strides[side]])
+                             / np.mean([st.duration_s for st in strides[side]]) * 100) if strides[side] else None
+            if mean_off is not None:
+                ax.axvline(mean_off, color="0.5", lw=0.8, ls="--")
+            ax.axhline(0, color="k", lw=0.5)
+            word = "plantarflexor" if joint == "ankle" else "extensor"
+            ax.set_ylabel(f"{joint} (N·m/kg)\n{word} +")
+            sec = ax.secondary_yaxis("right", functions=(lambda y: y * mass_kg, lambda y: y / mass_kg))
+            sec.set_ylabel("N·m")
+            ax.grid(alpha=0.3)
+            if r == 0:
+                ax.set_title(f"{side} leg: {len(per)} strides ({n_complete} complete), n ≥ 3 per point")
+        axes[-1, c].set_xlabel("% of stride (foot strike to foot strike; dashed: mean foot off)")
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    plt.close(fig)
+    return fig
+
+
+def speed_and_peers(peers: dict, realtime: dict) -> Figure:
+    """The speed section: IDA + joint moments in units of a bare ``pinocchio.rnea`` loop,
+    gaitlib against biorbd and OpenSim's solver (log scale); the whole chain C3D → joint
+    moments against OpenSim IK + ID (s); the streaming joint-torque RMSE per joint component
+    (% of its range) with the calibrated filter and with the local polynomial fit, both
+    50 ms late, against the offline chain. Inputs: ``results/peers.json`` and
+    ``results/benchmarks_realtime.json``."""
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), gridspec_kw={"width_ratios": [1, 0.8, 1.6]})
+    ratio = peers["ida_ratio_vs_bare_rnea"]
+    names = [("gaitlib", "gaitlib"), ("biorbd", "biorbd 1.12.4"), ("opensim", "OpenSim 4.6 solver")]
+    vals = [ratio[k] for k, _ in names]
+    ax = axes[0]
+    bars = ax.barh([n for _, n in names], vals, color=[COLORS["ours"], COLORS["contact"], COLORS["pig"]])
+    ax.set_xscale("log")
+    ax.invert_yaxis()
+    for b, v in zip(bars, vals):
+        ax.text(v * 1.1, b.get_y() + b.get_height() / 2, f"{v:.1f}×", va="center", fontsize=8)
+    ax.set(xlabel="IDA + joint moments / bare rnea loop", xlim=(1, 3 * max(vals)),
+           title=f"{peers['n_frames']} frames, same model and feet")
+    ax = axes[1]
+    chain = peers["chain_seconds"]
+    ax.bar(["gaitlib"], [chain["gaitlib"]], color=COLORS["ours"])
+    ax.bar(["OpenSim"], [chain["opensim_ik"]], color=COLORS["pig"], label="IK tool")
+    ax.bar(["OpenSim"], [chain["opensim_id_tool"]], bottom=[chain["opensim_ik"]], color="0.8", label="ID tool")
+    for x, v in ((0, chain["gaitlib"]), (1, chain["opensim_ik_id"])):
+        ax.text(x, v, f"{v:.2f} s", ha="center", va="bottom", fontsize=8)
+    ax.set(ylabel="C3D → joint moments (s)", ylim=(0, 1.2 * chain["opensim_ik_id"]), title="whole chain, one run")
+    ax.legend(fontsize=8, loc="upper left")
+    ax = axes[2]
+    cal = realtime["torque_rmse_pct_of_range"]
+    sg = realtime["local_fit"]["torque_rmse_pct_of_range"]
+    keys = list(cal)
+    x = np.arange(len(keys))
+    ax.bar(x - 0.2, [sg[k] for k in keys], 0.4, color="0.7", label="local cubic fit")
+    ax.bar(x + 0.2, [cal[k] for k in keys], 0.4, color=COLORS["ours"], label="calibrated filter")
+    ax.axhline(5.0, color="k", lw=0.8, ls="--", label="target 5 %")
+    ax.set_xticks(x, [k.replace("_", " ") for k in keys], rotation=90, fontsize=7)
+    ax.set(ylabel="stream − offline, RMSE (% of range)",
+           title=f"streaming, {realtime['lag_ms']:.0f} ms lag")
+    ax.legend(fontsize=8)
+    for a in axes:
+        a.grid(alpha=0.3, axis="x" if a is axes[0] else "y")
+    fig.tight_layout()
+    plt.close(fig)
+    return fig
+
+
+def streaming_vs_offline(t_s: np.ndarray, offline_Nm: np.ndarray, streams: dict[str, dict], model, phases, *,
+                         joints: tuple[str, ...], t_range_s: tuple[float, float]) -> Figure:
+    """Joint torques of streams (``{label: StreamingIDA.replay output}``) against the offline
+    chain's (``offline_Nm`` (n, nv) on ``t_s``) for the x and y components of ``joints``
+    (child axes: x the frontal-plane, y the sagittal moment), over ``t_range_s``; double
+    supports shaded."""
+    sel = (t_s >= t_range_s[0]) & (t_s <= t_range_s[1])
+    fig, axes = plt.subplots(len(joints), 2, figsize=(12, 2.8 * len(joints)), sharex=True, squeeze=False)
+    styles = [dict(color=COLORS["ours"], lw=1.1), dict(color="0.45", lw=1.0, ls="--")]
+    for r, joint in enumerate(joints):
+        iv = model.joints[model.getJointId(joint)].idx_v
+        for k, (ax, plane) in enumerate(zip(axes[r], ("x, frontal plane", "y, sagittal plane"))):
+            shade_double(ax, phases, *t_range_s)
+            ax.plot(t_s[sel], offline_Nm[sel, iv + k], color="k", lw=1.6, label="offline chain (SSA + splines)")
+            for (label, out), style in zip(streams.items(), styles):
+                ts = out["t_s"]
+                m = (ts >= t_range_s[0]) & (ts <= t_range_s[1])
+                ax.plot(ts[m], out["tau"][m, iv + k], label=label, **style)
+            ax.set_ylabel(f"{joint.replace('_', ' ')} {plane} (N·m)", fontsize=8)
+            ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)")
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    plt.close(fig)
+    return fig

@@ -1,0 +1,170 @@
+"""The thesis's independent coordinates and the motion the inverse dynamics uses (Section
+4.3.2).
+
+z = root-joint position + absolute angles S = Sγ·Sβ·Sα of every segment
+(:func:`independent_coordinates`); their offline smoothing (SSA again, then quintic smoothing
+splines: :func:`smooth_coordinates`); and back to Pinocchio's (q, v, a) from z, ż, z̈
+(:func:`state_from_independent`), held in a :class:`Motion`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from gaitlib.body.batch_kinematics import joint_placements_batch, joint_tree
+from gaitlib.core.rotations import (
+    angles_from_rotation,
+    angular_velocity_map,
+    rotation_from_angles,
+    rotation_to_quaternion,
+)
+from gaitlib.motion.markers import parse_filter
+from gaitlib.motion.signal import THESIS_SSA, SplineTrajectory, fit_spline, ssa_filter
+
+__all__ = [
+    "smooth_motion",
+    "independent_coordinates",
+    "state_from_independent",
+    "Motion",
+    "smooth_coordinates",
+]
+
+
+def independent_coordinates(model: pin.Model, q: np.ndarray) -> np.ndarray:
+    """Thesis independent coordinates z (Section 4.3.2) of a configuration history.
+
+    Returns
+    -------
+    ndarray, shape (n_frames, 3 + 3·n_segments)
+        Root-joint position (m), then the absolute angles (α, β, γ) of every segment in joint
+        order (rad, ``S = Sγ·Sβ·Sα``, Eq. 3.18), unwrapped in time.
+    """
+    q = np.atleast_2d(q)
+    nseg = model.njoints - 1
+    tree = joint_tree(model)
+    if tree is not None:  # forward kinematics of all frames at once (array operations)
+        R, _ = joint_placements_batch(tree, q)
+        z = np.concatenate([q[:, :3], angles_from_rotation(R).reshape(len(q), 3 * nseg)], axis=1)
+        z[:, 3:] = np.unwrap(z[:, 3:], axis=0)
+        return z
+    data = model.createData()
+    z = np.zeros((len(q), 3 + 3 * nseg))
+    for k, qk in enumerate(q):
+        pin.forwardKinematics(model, data, qk)
+        z[k, :3] = data.oMi[1].translation
+        for j in range(1, model.njoints):
+            z[k, 3 * j:3 * j + 3] = angles_from_rotation(data.oMi[j].rotation)
+    z[:, 3:] = np.unwrap(z[:, 3:], axis=0)
+    return z
+
+
+def _angle_rates_to_omega(ang: np.ndarray, dang: np.ndarray, ddang: np.ndarray, h: float = 1e-6):
+    """World angular velocity and acceleration of each segment from (α, β, γ) and rates:
+    ω = T θ̇ (Eq. 3.92–3.93), ω̇ = T θ̈ + (dT/dθ · θ̇) θ̇ (directional derivative of T by a
+    central difference in angle space, error O(h²))."""
+    T = angular_velocity_map(*np.moveaxis(ang, -1, 0))
+    Tp = angular_velocity_map(*np.moveaxis(ang + h * dang, -1, 0))
+    Tm = angular_velocity_map(*np.moveaxis(ang - h * dang, -1, 0))
+    Tdot = (Tp - Tm) / (2 * h)
+    omega = np.einsum("...ij,...j->...i", T, dang)
+    omega_dot = np.einsum("...ij,...j->...i", T, ddang) + np.einsum("...ij,...j->...i", Tdot, dang)
+    return omega, omega_dot
+
+
+def state_from_independent(
+    model: pin.Model, z: np.ndarray, zd: np.ndarray, zdd: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pinocchio (q, v, a) from the independent coordinates and their time derivatives.
+
+    For the free-flyer root (body-frame velocity convention of Pinocchio):
+    ``v = [Rᵀṗ, Rᵀω]``, ``a = [Rᵀp̈ − (Rᵀω) × (Rᵀṗ), Rᵀω̇]``. For a spherical joint between
+    parent p and child c (identity joint placements): ``v = R_cᵀ(ω_c − ω_p)`` and
+    ``a = R_cᵀ(ω̇_c − ω̇_p + ω_c × ω_p)`` — the time derivative of ``v`` in the child frame.
+
+    Parameters
+    ----------
+    z, zd, zdd : ndarray, shape (n_frames, 3 + 3·n_segments)
+
+    Returns
+    -------
+    q : (n_frames, nq), v : (n_frames, nv), a : (n_frames, nv)
+    """
+    z, zd, zdd = (np.atleast_2d(x) for x in (z, zd, zdd))
+    n = len(z)
+    nseg = model.njoints - 1
+    ang = z[:, 3:].reshape(n, nseg, 3)
+    R = rotation_from_angles(*np.moveaxis(ang, -1, 0))  # (n, nseg, 3, 3)
+    om, omd = _angle_rates_to_omega(ang, zd[:, 3:].reshape(n, nseg, 3), zdd[:, 3:].reshape(n, nseg, 3))
+    q = np.zeros((n, model.nq))
+    v = np.zeros((n, model.nv))
+    a = np.zeros((n, model.nv))
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        iq, iv = jm.idx_q, jm.idx_v
+        c = j - 1
+        p = model.parents[j] - 1
+        Rc = R[:, c]
+        if jm.nq == 7:
+            q[:, iq:iq + 3] = z[:, :3]
+            q[:, iq + 3:iq + 7] = rotation_to_quaternion(Rc)
+            vl = np.einsum("nji,nj->ni", Rc, zd[:, :3])
+            wl = np.einsum("nji,nj->ni", Rc, om[:, c])
+            v[:, iv:iv + 3] = vl
+            v[:, iv + 3:iv + 6] = wl
+            a[:, iv:iv + 3] = np.einsum("nji,nj->ni", Rc, zdd[:, :3]) - np.cross(wl, vl)
+            a[:, iv + 3:iv + 6] = np.einsum("nji,nj->ni", Rc, omd[:, c])
+        elif jm.nq == 4:
+            Rp = R[:, p] if p >= 0 else np.broadcast_to(np.eye(3), Rc.shape)
+            Rrel = np.einsum("nji,njk->nik", Rp, Rc)
+            q[:, iq:iq + 4] = rotation_to_quaternion(Rrel)
+            wp = om[:, p] if p >= 0 else 0.0
+            wpd = omd[:, p] if p >= 0 else 0.0
+            v[:, iv:iv + 3] = np.einsum("nji,nj->ni", Rc, om[:, c] - wp)
+            a[:, iv:iv + 3] = np.einsum("nji,nj->ni", Rc, omd[:, c] - wpd + np.cross(om[:, c], wp))
+        else:
+            raise ValueError(f"joint {model.names[j]!r} ({jm.shortname()}) is not free-flyer or spherical")
+    return q, v, a
+
+
+@dataclass(frozen=True)
+class Motion:
+    """A rigid-body motion sampled at ``t_s``: q (n, nq), v (n, nv), a (n, nv)."""
+
+    t_s: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+
+    def select(self, idx) -> Motion:
+        return Motion(self.t_s[idx], self.q[idx], self.v[idx], self.a[idx])
+
+
+def smooth_coordinates(t_s: np.ndarray, z: np.ndarray, *, filter: str = "ssa", ssa: dict | None = None,
+                       spline_rmse_tolerance: float = 1e-5) -> SplineTrajectory:
+    """The offline smoothing of the independent coordinates (thesis Section 4.3.2): SSA
+    again on z when the marker filter is ``"ssa"`` (options ``ssa``, default
+    :data:`gaitlib.motion.signal.THESIS_SSA`), then quintic smoothing splines within
+    ``spline_rmse_tolerance`` (m and rad) whose analytic derivatives give ż and z̈."""
+    opts = dict(THESIS_SSA) if ssa is None else dict(ssa)
+    zf = ssa_filter(z, **opts).filtered if opts and parse_filter(filter)[0] == "ssa" else z
+    return fit_spline(t_s, zf, rmse_tolerance=spline_rmse_tolerance)
+
+
+def smooth_motion(model: pin.Model, t_s: np.ndarray, q: np.ndarray, *, filter: str = "ssa", ssa: dict | None = None,
+                  spline_rmse_tolerance: float = 1e-5) -> tuple[SplineTrajectory, Motion]:
+    """The consistent configurations ``q`` (n, nq) at times ``t_s`` (s) → independent
+    coordinates z → :func:`smooth_coordinates` → (q, v, a) at the same times (Section 4.3.2).
+
+    Returns
+    -------
+    SplineTrajectory, Motion
+        The splines of z (for resampling, :func:`gaitlib.kinetics.pipeline.resample_ida`) and
+        the motion at ``t_s``.
+    """
+    z = independent_coordinates(model, q)
+    spline = smooth_coordinates(t_s, z, filter=filter, ssa=ssa, spline_rmse_tolerance=spline_rmse_tolerance)
+    qs, v, a = state_from_independent(model, spline.position(t_s), spline.velocity(t_s), spline.acceleration(t_s))
+    return spline, Motion(t_s, qs, v, a)
