@@ -37,9 +37,9 @@ launch_buttons:
   colab_url: ""
 
 sphinx:
-  # gaitlib.bookassets registers the "authoryear" bibliography style (labels "Vaughan et al.
+  # gaitlib.book.assets registers the "authoryear" bibliography style (labels "Vaughan et al.
   # 1992", as the chapters cite), so the reference list reads like the text
-  extra_extensions: [gaitlib.bookassets]
+  extra_extensions: [gaitlib.book.assets]
   config:
     # MathJax 3 bundled from the pinned django-static-mathjax wheel into book/_static by
     # `make mathjax`; tex-svg-full.js has every TeX extension and SVG fonts, so equations

@@ -164,3 +164,17 @@ def test_checker_passes_a_clean_package(tmp_path):
 def test_checker_catches_each_broken_rule(tmp_path, files, says):
     problems = layout_violations(_package(tmp_path, {**CLEAN, **files}), ["low", "high"])
     assert any(says in p for p in problems), problems
+
+
+def test_every_module_named_by_the_build_exists():
+    """The Makefile (``python -m …``), the console script and the book's Sphinx extensions name
+    gaitlib modules by dotted path; a move that forgets one breaks ``make`` or the book."""
+    import re
+
+    texts = {name: (ROOT / name).read_text(encoding="utf-8")
+             for name in ("Makefile", "pyproject.toml", "book/_config.yml", ".ci/run")}
+    named = {m for text in texts.values() for m in re.findall(r"\bgaitlib(?:\.[a-z_]+)+", text)} - {"gaitlib.css"}
+    assert named, "no module references found"
+    for dotted in sorted(named):
+        path = ROOT / Path(*dotted.split("."))
+        assert path.with_suffix(".py").exists() or (path / "__init__.py").exists(), f"{dotted} does not exist"
