@@ -29,7 +29,7 @@ from gaitlib.book.results import write_results
 
 def main() -> None:
     start = time.perf_counter()
-    res = run_ida(load_trial(trial_path()))
+    res = run_ida(load_trial(trial_path()), methods=("cfp", "cfp1", "sta"))
     window = sim.stride_windows(res, method="cfp")[1]
     inputs = sim.window_inputs(res, window, 1e-3, ("cfp",))["cfp"]
     setup = time.perf_counter() - start

@@ -108,15 +108,15 @@ def main(argv: list[str] | None = None) -> None:
     path = trial_path()
     load_s = best_of(lambda: load_trial(path), args.repeats)
     trial = load_trial(path)
-    res = pipeline.run_ida(trial)
+    res = pipeline.run_ida(trial, methods=("cfp", "cfp1", "sta"))
     speed = pipeline_ida_speed.ida_speed_ratio(res, repeats=5, method="cfp")
     speed_cpu = pipeline_ida_speed.ida_speed_ratio(res, repeats=5, method="cfp", clock=time.process_time)
-    whole_cpu = best_of(lambda: pipeline.run_ida(load_trial(path)), args.repeats, clock=time.process_time)
+    whole_cpu = best_of(lambda: pipeline.run_ida(load_trial(path), methods=("cfp", "cfp1", "sta")), args.repeats, clock=time.process_time)
     whole_cfp_cpu = best_of(lambda: pipeline.run_ida(load_trial(path), methods=("cfp",)), args.repeats,
                             clock=time.process_time)
-    whole = best_of(lambda: pipeline.run_ida(load_trial(path)), args.repeats)
+    whole = best_of(lambda: pipeline.run_ida(load_trial(path), methods=("cfp", "cfp1", "sta")), args.repeats)
     whole_cfp = best_of(lambda: pipeline.run_ida(load_trial(path), methods=("cfp",)), args.repeats)
-    run_ida_s = best_of(lambda: pipeline.run_ida(trial), args.repeats)
+    run_ida_s = best_of(lambda: pipeline.run_ida(trial, methods=("cfp", "cfp1", "sta")), args.repeats)
     with tempfile.TemporaryDirectory() as tmp:
         cli_s = best_of(lambda: cli_ida(path, tmp), args.repeats)
     runs = []

@@ -99,7 +99,7 @@ def trial_ida(trial):
     """The whole Chapter 4 chain on the real trial (about 3 s)."""
     from gaitlib.kinetics.pipeline import run_ida
 
-    return run_ida(trial)
+    return run_ida(trial, methods=("cfp", "cfp1", "sta"))
 
 
 @pytest.fixture(scope="session")

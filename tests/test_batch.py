@@ -53,7 +53,8 @@ def _check_outcomes(outcomes, trials, single_run, n_good):
         _same_outputs(Path(o.out_dir), single_run)
         ref = json.loads((single_run / "summary.json").read_text())
         assert o.headline["consistency_residual_mm"] == ref["consistency_residual_rms_mm"]
-        assert o.headline["trailing_Fz_rmse_N"] == ref["sharing_rmse"]["cfp"]["trailing"]["Fz"]
+        assert o.headline["dynamic_residual_pct_bw"] == ref["dynamic_residual"]["force_rms_pct_bw"]  # plate-driven
+        assert o.headline["trailing_Fz_rmse_N"] is None  # only the thesis's methods share double supports
     bad = by_trial[str(trials["truncated"])]
     assert bad.status == "failed" and bad.exit_code == 2 and "truncated" in bad.error.lower()
     gone = by_trial[str(trials["missing"])]

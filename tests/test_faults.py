@@ -163,7 +163,7 @@ def test_sta_runs_when_the_plates_cannot_be_mapped_to_feet(trial):
     left, right = trial.plates
     dead = replace(trial, plates=(left, replace(right, force_N=right.force_N * 0, moment_Nm=right.moment_Nm * 0)))
     mass = trial.subject.mass_kg
-    with pytest.raises(PlausibilityError, match="from the 30.7 kg the plates weigh"):
+    with pytest.raises(PlausibilityError, match="from the 30.8 kg the plates weigh on 10 whole strides"):
         run_ida(dead, methods=("sta",))
     with pytest.raises(PlateAssignmentError, match="right foot"):
         run_ida(dead, methods=("cfp",), filter="none", mass_kg=mass)

@@ -19,7 +19,7 @@ def res() -> dict:
 
 @pytest.fixture(scope="module")
 def ida(trial):
-    return run_ida(trial)
+    return run_ida(trial, methods=("cfp", "cfp1", "sta"))
 
 
 @pytest.fixture(scope="module")

@@ -62,7 +62,7 @@ def test_pig_full_clean_recovers_known_torques(tmp_path, pig_template):
     syn = make_synthetic_trial(tmp_path / "pig.c3d", "pig_full", tmpl, mass_kg=85.8, height_m=1.735,
                                processing=proc, duration_s=1.4, origin_depth_m=ORIGIN_DEPTH_M)
     assert syn.projection_rounds > 1 and syn.projection_change < 1e-9  # the fixed point was reached
-    csv, summary = _cli_moments(tmp_path, syn.path, "--filter", "none")
+    csv, summary = _cli_moments(tmp_path, syn.path, "--filter", "none", "--sharing", "cfp")
     assert summary["protocol"] == "pig_full" and summary["sharing"] == "cfp" and summary["model"]["nv"] == 57
     assert summary["consistency_residual_rms_mm"] < 1e-3
     err = _relative_errors(syn, csv)
@@ -75,7 +75,7 @@ def test_pig_full_noisy_within_stated_bound(tmp_path, pig_template):
     tmpl, proc = pig_template
     syn = make_synthetic_trial(tmp_path / "pig.c3d", "pig_full", tmpl, mass_kg=85.8, height_m=1.735,
                                processing=proc, duration_s=1.4, noise_m=0.001, seed=4, origin_depth_m=ORIGIN_DEPTH_M)
-    csv, _ = _cli_moments(tmp_path, syn.path)
+    csv, _ = _cli_moments(tmp_path, syn.path, "--sharing", "cfp")
     for j in range(2, syn.model.njoints):
         name = syn.model.names[j]
         ours = np.column_stack([csv[f"{name}_moment_{ax}"] for ax in "xyz"])[INNER]
@@ -87,7 +87,7 @@ def test_hbm2_clean_recovers_with_the_measured_model(tmp_path, trial):
     syn = make_synthetic_trial(tmp_path / "hbm2.c3d", "hbm2", _template(trial, "hbm2"), mass_kg=55.3, height_m=1.72,
                                duration_s=1.4, origin_depth_m=ORIGIN_DEPTH_M)
     assert syn.projection_rounds == 1  # HBM2's rules are rigid in each segment
-    csv, summary = _cli_moments(tmp_path, syn.path, "--filter", "none", "--model", "measured")
+    csv, summary = _cli_moments(tmp_path, syn.path, "--filter", "none", "--model", "measured", "--sharing", "cfp")
     assert summary["protocol"] == "hbm2" and summary["model"]["nv"] == 27
     err = _relative_errors(syn, csv)
     assert max(err.values()) < 0.01, err
@@ -101,7 +101,7 @@ def test_thesis37_runs_with_thesis_options_and_lab_axes(tmp_path, fullbody_trial
     src = {lab: fullbody_trial.marker(lab)[100] for lab in fullbody_trial.labels}
     syn = make_synthetic_trial(tmp_path / "t37.c3d", "thesis37", template_cloud("thesis37", src), mass_kg=85.8,
                                height_m=1.735, duration_s=1.2, project=False, origin_depth_m=ORIGIN_DEPTH_M)
-    args = ["--markerset", "thesis37", "--bsp", "thesis_table_3_4", "--filter", "none"]
+    args = ["--markerset", "thesis37", "--bsp", "thesis_table_3_4", "--filter", "none", "--sharing", "cfp"]
     lab, summary = _cli_moments(tmp_path / "a", syn.path, *args, "--frame", "lab")
     distal, _ = _cli_moments(tmp_path / "b", syn.path, *args)
     assert summary["protocol"] == "thesis37" and summary["model"] == {"nv": 57, "segments": 18}

@@ -46,6 +46,7 @@ HEADLINE_COLUMNS: dict[str, tuple[str, ...]] = {
     "root_residual_max": ("residual_root_wrench_max",),
     "single_support_Fz_rmse_N": ("total_wrench_rmse", "single_support", "Fz", "mean"),
     "trailing_Fz_rmse_N": ("sharing_rmse", "*", "trailing", "Fz"),
+    "dynamic_residual_pct_bw": ("dynamic_residual", "force_rms_pct_bw"),
 }
 
 

@@ -1,5 +1,5 @@
 """The ``gaitlib ida`` command: ``gaitlib ida TRIAL.c3d --out DIR [--markerset auto|NAME] [--bsp SRC]
-[--filter ssa|butterworth:HZ|none] [--frame distal|lab] [--sharing cfp|cfp1|sta] [--mass KG
+[--filter ssa|butterworth:HZ|none] [--frame distal|lab] [--sharing plates|cfp|cfp1|sta] [--mass KG
 --height M] [--force] [--no-plates]``.
 
 Runs the inverse-dynamics chain of :mod:`gaitlib.kinetics.pipeline` on a C3D of any shipped marker
@@ -11,9 +11,13 @@ writes to ``DIR``:
   lab axes with ``--frame lab``) for the chosen sharing. Joints: ``lumbar``, ``hip_r``,
   ``knee_r``, ``ankle_r`` (… ``_l``) and, with feet of two segments, ``mtp_r``; for the full
   body also ``cervical``, ``atlanto``, ``shoulder_r``, ``elbow_r``, ``wrist_r`` (… ``_l``);
-* ``foot_wrenches.csv``: per-foot force (N) and moment about the ankle (N·m), lab frame;
+* ``foot_wrenches.csv``: per-foot force (N) and moment about the ankle (N·m), lab frame; with
+  the default ``plates`` sharing also ``left_source`` / ``right_source``, where each frame's
+  wrench came from (``plate``, ``cfp``, ``sta``, ``swing``, ``none``:
+  :mod:`gaitlib.kinetics.plate_driven`);
 * ``summary.json``: subject, model, the total-wrench RMSE table and, with plates, the
-  sharing RMSE table.
+  sharing RMSE table (thesis methods) or the wrench sources, the plates' contact thresholds and
+  the dynamic residual G̃ − Σ plates (``plates``).
 
 Exit status 0 on success, 2 with a one-line message on bad input (any
 :class:`gaitlib.core.errors.GaitlibError` or an OS error on the input or ``--out``). ``--out`` is
@@ -63,8 +67,17 @@ def write_sto(path: Path, t_s: np.ndarray, columns: dict[str, np.ndarray], *, na
 
 
 def _write_csv(path: Path, t_s: np.ndarray, columns: dict[str, np.ndarray]) -> None:
+    """CSV with a header row; numbers as ``%.8g``, text columns (a foot wrench's source) as they are."""
     header = ",".join(["time_s", *columns])
-    np.savetxt(path, np.column_stack([t_s, *columns.values()]), delimiter=",", header=header, comments="", fmt="%.8g")
+    if all(np.asarray(c).dtype.kind == "f" for c in columns.values()):
+        np.savetxt(path, np.column_stack([t_s, *columns.values()]), delimiter=",", header=header, comments="",
+                   fmt="%.8g")
+        return
+    cols = [np.asarray(t_s), *(np.asarray(c) for c in columns.values())]
+    with Path(path).open("w", encoding="utf-8") as fh:
+        fh.write(header + "\n")
+        for k in range(len(t_s)):
+            fh.write(",".join("%.8g" % c[k] if c.dtype.kind == "f" else str(c[k]) for c in cols) + "\n")
 
 
 def _moment_columns(res, tau: np.ndarray, frame: str) -> dict[str, np.ndarray]:
@@ -139,7 +152,9 @@ def run_ida_command(args: argparse.Namespace) -> int:
     from gaitlib.io.checks import check_subject
     from gaitlib.kinetics.pipeline import run_ida
     from gaitlib.kinetics.plate_agreement import sharing_rmse_table, total_wrench_table
-    from gaitlib.kinetics.plates import plates_loaded
+    from gaitlib.kinetics.plate_driven import plate_weight_kg
+    from gaitlib.kinetics.plates import plates_loaded, shared_plate_contacts
+    from gaitlib.motion.events import support_phases_of
     from gaitlib.motion.markers import parse_filter
     from gaitlib.protocols.protocol import resolve_protocol
 
@@ -167,16 +182,15 @@ def run_ida_command(args: argparse.Namespace) -> int:
           f"{' (detected)' if protocol is None else ''} — {resolved.protocol.description}", file=sys.stderr)
     sharing = args.sharing
     if sharing is None:
-        sharing = "cfp" if plates_loaded(trial) else "sta"
+        sharing = "plates" if plates_loaded(trial) else "sta"
         if sharing == "sta":
             print(f"{args.trial}: no force plate carries a load; sharing by STA from kinematics alone",
                   file=sys.stderr)
-    if sharing in ("cfp", "cfp1") and not plates_loaded(trial):
+    if sharing in ("plates", "cfp", "cfp1") and not plates_loaded(trial):
         print(f"gaitlib ida: {args.trial} has no loaded force plates, so '{sharing}' sharing is impossible; "
               "only --sharing sta works from kinematics alone", file=sys.stderr)
         return 2
     subject = trial.subject
-    check_subject(trial, mass_kg=mass, height_m=height)
     if mass is not None or height is not None:
         subject = replace(subject, mass_kg=mass if mass is not None else subject.mass_kg,
                           height_m=height if height is not None else subject.height_m)
@@ -199,6 +213,12 @@ def run_ida_command(args: argparse.Namespace) -> int:
         print(f"no events in the file: {len(detected)} detected "
               f"({'hybrid: force plates and foot velocity' if plates_loaded(trial) else 'foot-velocity algorithm'})",
               file=sys.stderr)
+    loaded = plates_loaded(trial)
+    weighed = None
+    if loaded and trial.events:
+        phases = support_phases_of(trial, plate_timed=True)
+        weighed = plate_weight_kg(trial, resolved.feet, phases, excluded=shared_plate_contacts(trial))
+    check_subject(trial, mass_kg=mass, height_m=height, plate_weight=weighed)
     res = run_ida(trial, protocol=resolved.protocol, bsp=args.bsp, filter=args.filter, model=args.model,
                   params=params or None, methods=(sharing,), mass_kg=mass, height_m=height)
     model, tau, t = res.model, res.torques[sharing], res.motion.t_s
@@ -210,6 +230,10 @@ def run_ida_command(args: argparse.Namespace) -> int:
             feet[f"{side}_F{ax}_N"] = w.force_N[:, k]
         for k, ax in enumerate("xyz"):
             feet[f"{side}_M{ax}_Nm"] = w.moment_Nm[:, k]
+    sources = getattr(res.sharing[sharing], "source", None) or {}
+    for side in ("left", "right"):
+        if side in sources:
+            feet[f"{side}_source"] = sources[side]
     held = res.consistency.undetermined_frames
     summary = {
         "trial": str(args.trial), "sharing": sharing, "protocol": resolved.protocol.name,
@@ -222,8 +246,21 @@ def run_ida_command(args: argparse.Namespace) -> int:
     }
     if res.plates is not None:
         summary["total_wrench_rmse"] = total_wrench_table(res)
-        if sharing in res.sharing and len(res.sharing[sharing].shared):
+        if sharing in ("cfp", "cfp1", "sta") and len(res.sharing[sharing].shared):
             summary["sharing_rmse"] = sharing_rmse_table(res)
+    if sources:
+        counts = res.sharing[sharing].source_counts()
+        summary["wrench_sources_frames"] = counts
+        residual = res.dynamic_residual()
+        summary["dynamic_residual"] = residual.as_dict()
+        summary["plate_contact_threshold_N"] = [round(n.threshold_N, 3) for n in res.sharing[sharing].noise]
+        print("foot wrenches: " + "; ".join(
+            f"{side} " + ", ".join(f"{k} {v}" for k, v in c.items() if v) for side, c in counts.items())
+            + f" frames (plate = measured under the foot alone; cfp/sta = from the kinematics)", file=sys.stderr)
+        if residual.n_frames:
+            print(f"dynamic residual G̃ − plates on {residual.n_frames} frames where the plates measure the whole "
+                  f"ground reaction: force {residual.force_rms_pct_bw:.1f} % BW RMS (max {residual.force_max_pct_bw:.1f}), "
+                  f"moment {residual.moment_rms_Nm:.1f} N·m RMS (max {residual.moment_max_Nm:.1f})", file=sys.stderr)
     if held.any():
         print(f"{int(held.sum())} frame(s) where a segment's markers are missing: moments left NaN there",
               file=sys.stderr)
@@ -232,8 +269,9 @@ def run_ida_command(args: argparse.Namespace) -> int:
         print(f"{nan_rows} of {len(t)} rows of joint_moments have NaN (frames without measured pose, "
               "contacts shared by both feet, trial ends outside a support phase)", file=sys.stderr)
     if res.excluded:
-        print(f"{len(res.excluded)} plate contact(s) carry both feet at once: those double supports are not "
-              "shared by the plates (see the README)", file=sys.stderr)
+        what = ("the feet's wrenches come from the kinematics there" if sharing == "plates"
+                else "those double supports are not shared by the plates")
+        print(f"{len(res.excluded)} plate contact(s) carry both feet at once: {what} (see the README)", file=sys.stderr)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
@@ -270,8 +308,9 @@ def add_parser(sub) -> None:
                         "centres, or the HBM2 trial template")
     p.add_argument("--frame", choices=("distal", "lab"), default="distal",
                    help="axes of the joint moments: the distal segment's (default) or the lab's")
-    p.add_argument("--sharing", choices=("cfp", "cfp1", "sta"), default=None,
-                   help="double-support sharing (default: cfp with loaded plates, sta without)")
+    p.add_argument("--sharing", choices=("plates", "cfp", "cfp1", "sta"), default=None,
+                   help="foot wrenches: plates (default with loaded plates: each foot's plate where it stands alone "
+                        "on it, the kinematics elsewhere), the thesis's cfp or cfp1, or sta (default without plates)")
     p.add_argument("--mass", type=float, help="body mass, kg (overrides the C3D)")
     p.add_argument("--height", type=float, help="body height, m (overrides the C3D)")
     p.add_argument("--force", action="store_true", help="overwrite outputs already in --out")

@@ -90,7 +90,8 @@ def plate_weight_kg(trial, *, events: Sequence | None = None) -> float | None:
 
 
 def check_subject(trial, *, mass_kg: float | None = None, height_m: float | None = None,
-                  ranges: HumanRanges = HUMAN_RANGES) -> None:
+                  ranges: HumanRanges = HUMAN_RANGES,
+                  plate_weight: tuple[float | None, str] | None = None) -> None:
     """Refuse an implausible subject mass or height.
 
     Parameters
@@ -100,6 +101,11 @@ def check_subject(trial, *, mass_kg: float | None = None, height_m: float | None
         Values given by the caller (e.g. ``--mass``): they override the file's; a given mass
         is *forced*: only its human range is checked, not its agreement with the plates.
     ranges : HumanRanges
+    plate_weight : (float or None, str), optional
+        The body mass the plates weigh and on which windows
+        (:func:`gaitlib.kinetics.plate_driven.plate_weight_kg`: single supports with the stance
+        foot alone and wholly on a plate, which works overground). ``None``: the file's mass is
+        checked against its human range only.
 
     Raises
     ------
@@ -109,7 +115,7 @@ def check_subject(trial, *, mass_kg: float | None = None, height_m: float | None
         value and what the plates measured.
     """
     path = trial.path
-    weighed = plate_weight_kg(trial)
+    weighed, windows = plate_weight if plate_weight is not None else (None, "")
     scale = f"; the plates weigh the subject at {weighed:.1f} kg" if weighed is not None else ""
     for what, value, given, (lo, hi), unit in (
             ("mass", mass_kg if mass_kg is not None else trial.subject.mass_kg, mass_kg is not None,
@@ -134,7 +140,7 @@ def check_subject(trial, *, mass_kg: float | None = None, height_m: float | None
             raise PlausibilityError(
                 f"PROCESSING:Bodymass of {path}: subject mass {trial.subject.mass_kg:g} kg differs by "
                 f"{100 * rel:.0f} % (more than {100 * ranges.mass_tolerance:.0f} %) from the {weighed:.1f} kg "
-                "the plates weigh over whole strides; pass --mass KG to force a mass")
+                f"the plates weigh on {windows}; pass --mass KG to force a mass")
 
 
 def check_pelvis_height(pelvis_z_m: np.ndarray, lowest_z_m: np.ndarray, *, path: object, unit: str,

@@ -77,6 +77,10 @@ from gaitlib.io.c3d import (
 from gaitlib.core.errors import ForcePlateError
 
 __all__ = [
+    "CONTACT_THRESHOLD_MIN_N",
+    "NOISE_SIGMAS",
+    "PlateNoise",
+    "plate_noise",
     "COP_THRESHOLD_N",
     "ForcePlate",
     "SUPPORTED_TYPES",
@@ -194,6 +198,52 @@ class ForcePlate:
         return replace(self, corners_m=self.corners_m @ R.T, origin_m=R @ self.origin_m,
                        rotation=R @ self.rotation, force_N=self.force_N @ R.T,
                        moment_Nm=self.moment_Nm @ R.T)
+
+
+# --------------------------------------------------------------------------- noise floor
+
+#: The contact threshold is at least this many standard deviations of the unloaded plate's
+#: vertical-force noise ...
+NOISE_SIGMAS = 5.0
+#: ... and never below the usual 20 N (:data:`gaitlib.io.c3d.COP_THRESHOLD_N`).
+CONTACT_THRESHOLD_MIN_N = 20.0
+#: Window over which the unloaded noise is measured (s) and the share of the quietest windows used.
+NOISE_WINDOW_S = 0.05
+QUIET_SHARE = 0.1
+
+
+@dataclass(frozen=True)
+class PlateNoise:
+    """A plate's unloaded vertical-force noise and the contact threshold derived from it."""
+
+    sigma_N: float
+    offset_N: float
+    threshold_N: float
+
+
+def plate_noise(plate: ForcePlate) -> PlateNoise:
+    """The unloaded noise of a plate: standard deviation (N) and mean (N) of Fz over the
+    quietest :data:`QUIET_SHARE` of its :data:`NOISE_WINDOW_S` windows (those with the smallest
+    mean Fz: nobody on the plate), and the contact threshold ``max(20 N, 5 σ)``.
+
+    A plate that nobody leaves during the trial has no unloaded window; its quietest windows
+    are then loaded ones, σ is over-estimated and so is the threshold — on the safe side.
+    """
+    fz = np.asarray(plate.force_N[:, 2], dtype=float)
+    w = max(int(round(NOISE_WINDOW_S * plate.rate_hz)), 2)
+    n = len(fz) // w
+    if n < 1:
+        return PlateNoise(float("nan"), float("nan"), CONTACT_THRESHOLD_MIN_N)
+    blocks = fz[:n * w].reshape(n, w)
+    good = np.isfinite(blocks).all(axis=1)
+    if not good.any():
+        return PlateNoise(float("nan"), float("nan"), CONTACT_THRESHOLD_MIN_N)
+    blocks = blocks[good]
+    k = max(int(np.ceil(QUIET_SHARE * len(blocks))), 1)
+    quiet = blocks[np.argsort(blocks.mean(axis=1))[:k]]
+    sigma = float(np.median(quiet.std(axis=1, ddof=1)))
+    offset = float(np.median(quiet.mean(axis=1)))
+    return PlateNoise(sigma, offset, float(max(CONTACT_THRESHOLD_MIN_N, NOISE_SIGMAS * sigma)))
 
 
 # --------------------------------------------------------------------------- reading

@@ -6,18 +6,21 @@ Its body is the chain, one call per stage into the stage's package:
 stage                      call
 =========================  ==================================================================
 input checks               :func:`~gaitlib.kinetics.plates.check_plates_for`,
-                           :func:`~gaitlib.motion.events.require_events`,
-                           :func:`~gaitlib.io.checks.check_subject`
-protocol                   :func:`~gaitlib.protocols.protocol.resolve_protocol` (+ builder option)
-plates → feet              :func:`~gaitlib.kinetics.plates.assign_plates`
+                           :func:`~gaitlib.motion.events.require_events`
+protocol                   :func:`~gaitlib.protocols.protocol.resolve_protocol`,
+                           :func:`~gaitlib.io.checks.check_lateral_medial`
+plates → feet              :func:`~gaitlib.kinetics.plates.assign_plates`,
+                           :func:`~gaitlib.kinetics.plates.shared_plate_contacts`
+support phases             :func:`~gaitlib.motion.events.support_phases_of`
+subject's mass and height  :func:`~gaitlib.io.checks.check_subject` against
+                           :func:`~gaitlib.kinetics.plate_driven.plate_weight_kg`
 marker targets             :func:`~gaitlib.motion.markers.joint_targets` (filter, rules)
 subject model              :func:`~gaitlib.body.subject.fit_subject_model`
 kinematic consistency      :func:`~gaitlib.motion.consistency.solve_consistency`
 z → splines → (q, v, a)    :func:`~gaitlib.motion.coordinates.smooth_motion`
 RNEA (G̃)                   :func:`~gaitlib.kinetics.inverse_dynamics.inverse_dynamics`
-support phases             :func:`~gaitlib.motion.events.support_phases_of`
 measured foot wrenches     :func:`~gaitlib.kinetics.plates.measured_feet`
-sharing (CFP / CFP1 / STA) :func:`~gaitlib.kinetics.sharing.share_methods`
+sharing                    :func:`~gaitlib.kinetics.plate_driven.share_all` (plates, CFP, CFP1, STA)
 joint torques              :func:`~gaitlib.kinetics.inverse_dynamics.torques_per_method`
 =========================  ==================================================================
 
@@ -34,6 +37,7 @@ import numpy as np
 import pinocchio as pin
 
 from gaitlib.body.subject import SubjectModel, fit_subject_model, thesis_measurements
+from gaitlib.core.errors import ParameterError
 from gaitlib.io.checks import check_lateral_medial, check_segment_lengths, check_subject
 from gaitlib.io.trial import Trial
 from gaitlib.kinetics.inverse_dynamics import (
@@ -51,8 +55,10 @@ from gaitlib.kinetics.plates import (
     check_plates_for,
     foot_plate_wrenches,
     measured_feet,
+    shared_plate_contacts,
 )
-from gaitlib.kinetics.sharing import SharingResult, share_methods, share_trial
+from gaitlib.kinetics.plate_driven import DynamicResidual, dynamic_residual, plate_weight_kg, share_all
+from gaitlib.kinetics.sharing import SharingResult, share_trial
 from gaitlib.kinetics.wrench import Wrench
 from gaitlib.motion.consistency import ConsistencyResult, solve_consistency
 from gaitlib.motion.coordinates import Motion, smooth_motion, state_from_independent
@@ -117,6 +123,13 @@ class TrialIDA:
         """A method's wrench on one foot, moment about that foot's ankle joint centre."""
         return self.sharing[method].feet[side].at(self.ankle_m[side])
 
+    def dynamic_residual(self) -> DynamicResidual | None:
+        """G̃ − Σ plates where the plates measure the whole ground reaction (needs the
+        ``plates`` method; :func:`gaitlib.kinetics.plate_driven.dynamic_residual`)."""
+        if "plates" not in self.sharing:
+            return None
+        return dynamic_residual(self.sharing["plates"], self.ida, mass_kg=self.trial.subject.require_mass())
+
     def plate_at_ankle(self, side: str) -> Wrench:
         if self.plates is None:
             raise NoPlatesError(f"{self.trial.path}: no force plates")
@@ -130,7 +143,7 @@ def run_ida(
     bsp: str = "de_leva",
     filter: str = "ssa",
     model: str = "auto",
-    methods: tuple[str, ...] = ("cfp", "cfp1", "sta"),
+    methods: tuple[str, ...] = ("plates",),
     mass_kg: float | None = None,
     height_m: float | None = None,
     params: dict | None = None,
@@ -155,9 +168,13 @@ def run_ida(
     model : {"auto", "measured", "trial_template"}
         Model builder: the protocol's own (``auto``), the generic one from the subject's
         measured joint centres, or HBM2's trial template.
-    methods : tuple of {"cfp", "cfp1", "sta"}
-        Sharing methods to run. CFP and CFP1 need force plates (:class:`NoPlatesError`
-        otherwise); STA needs only kinematics and the events.
+    methods : tuple of {"plates", "cfp", "cfp1", "sta"}
+        Sharing methods to run. ``plates`` (default; :mod:`gaitlib.kinetics.plate_driven`): each
+        foot's measured plate wherever it stands alone and wholly on plates, the kinematics
+        elsewhere — what gait labs do. ``cfp``, ``cfp1`` and ``sta`` are the thesis's methods
+        (Section 4.5; the chapters that reproduce it ask for them). ``plates``, CFP and CFP1 need
+        loaded force plates (:class:`NoPlatesError` otherwise); STA needs only kinematics and
+        the events.
     mass_kg, height_m : float, optional
         Override the subject data of the file.
     params : dict, optional
@@ -178,12 +195,15 @@ def run_ida(
         Read each plate sample this much later than the kinematics (s; see
         :func:`plate_lag_scan`, about +0.01 s on the treadmill trial). Default 0: as recorded.
     """
-    has_plates = check_plates_for(trial, methods)                       # kinetics: CFP needs loaded plates
+    has_plates = check_plates_for(trial, methods)                       # kinetics: plate methods need plates
     require_events(trial)                                                 # motion: events stored or detected
-    check_subject(trial, mass_kg=mass_kg, height_m=height_m)              # io: mass, height, plate weight
     resolved = resolve_protocol(trial, protocol)                          # protocols: labels → protocol
     check_lateral_medial(trial, resolved)                                 # io: left/right markers not swapped
     assignment = assign_plates(trial, methods) if has_plates else None    # kinetics: plate → foot, per contact
+    excluded = shared_plate_contacts(trial) if has_plates else ()         # kinetics: plates carrying both feet
+    phases = support_phases_of(trial, plate_timed=has_plates)             # motion: single / double supports
+    check_subject(trial, mass_kg=mass_kg, height_m=height_m,              # io: mass, height, plates' weight
+                  plate_weight=plate_weight_kg(trial, resolved.feet, phases, excluded=excluded) if has_plates else None)
     resolved = with_model_builder(resolved, model)                        # protocols: model builder option
     targets, centres = joint_targets(trial, protocol=resolved, filter=filter, ssa=ssa, params=params,
                                      mass_kg=mass_kg, height_m=height_m)   # motion: filter, joint centres, axes
@@ -194,10 +214,9 @@ def run_ida(
     spline, motion = smooth_motion(subject.model, trial.time_s, cons.q, filter=filter, ssa=ssa,
                                    spline_rmse_tolerance=spline_rmse_tolerance)  # motion: z → splines → q, v, a
     ida = inverse_dynamics(subject.model, motion)                         # kinetics: G̃ (RNEA)
-    phases = support_phases_of(trial, plate_timed=has_plates)             # motion: single / double supports
-    feet = measured_feet(trial, assignment, motion.t_s, plate_lag_s=plate_lag_s)  # kinetics: plates per foot
-    sharing = share_methods(ida, motion, subject.model, feet.wrenches or {}, phases, methods=methods,
-                            excluded=feet.excluded)                       # kinetics: CFP / CFP1 / STA
+    feet = measured_feet(trial, assignment, motion.t_s, plate_lag_s=plate_lag_s, excluded=excluded)  # kinetics
+    sharing = share_all(trial, ida, motion, subject.model, feet.wrenches, phases, methods=methods,
+                        feet=resolved.feet, excluded=feet.excluded, plate_lag_s=plate_lag_s)  # plates/CFP/STA
     torques = torques_per_method(subject.model, motion, sharing, ida,
                                  unmeasured=cons.undetermined_frames)     # kinetics: joint torques
     return TrialIDA(trial=trial, targets=targets, subject=subject, consistency=cons, z_spline=spline,
@@ -234,6 +253,10 @@ def resample_ida(res: TrialIDA, t_s: np.ndarray, *, methods: tuple[str, ...] | N
     """
     t_s = np.asarray(t_s, dtype=float)
     methods = tuple(res.sharing) if methods is None else methods
+    if "plates" in methods:
+        raise ParameterError("resample_ida re-evaluates the thesis's methods (cfp, cfp1, sta) at new times; the "
+                             "plate-driven method needs the markers at those times: run run_ida(..., methods=(...)) "
+                             "with the methods to resample")
     spl = res.z_spline
     q, v, a = state_from_independent(res.model, spl.position(t_s), spl.velocity(t_s), spl.acceleration(t_s))
     motion = Motion(t_s, q, v, a)

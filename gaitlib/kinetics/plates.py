@@ -19,6 +19,7 @@ __all__ = [
     "assign_plates",
     "check_plates_for",
     "measured_feet",
+    "shared_plate_contacts",
     "plate_wrench",
     "NoPlatesError",
     "plates_loaded",
@@ -113,7 +114,9 @@ def foot_plate_wrenches(trial: Trial, assignment: dict[str, tuple[tuple[int, np.
     return out
 
 
-_PLATE_METHODS = ("cfp", "cfp1")
+#: Sharing methods that need loaded plates, and those of them that need each foot on a plate.
+_PLATE_METHODS = ("plates", "cfp", "cfp1")
+_ASSIGNED_METHODS = ("cfp", "cfp1")
 
 
 def check_plates_for(trial: Trial, methods: tuple[str, ...]) -> bool:
@@ -122,19 +125,20 @@ def check_plates_for(trial: Trial, methods: tuple[str, ...]) -> bool:
     has_plates = plates_loaded(trial)
     if not has_plates and any(m in _PLATE_METHODS for m in methods):
         what = "force plates that recorded any load" if trial.plates else "force plates"
-        raise NoPlatesError(f"{trial.path}: the trial has no {what}, so CFP sharing is "
-                            "impossible; only STA (methods=('sta',)) works from kinematics alone")
+        raise NoPlatesError(f"{trial.path}: the trial has no {what}, so plate-based sharing "
+                            f"({', '.join(m for m in methods if m in _PLATE_METHODS)}) is impossible; only STA "
+                            "(methods=('sta',)) works from kinematics alone")
     return has_plates
 
 
 def assign_plates(trial: Trial, methods: tuple[str, ...]) -> dict | None:
-    """:func:`plate_assignment` before any computing, so that a plate no foot touches fails CFP
-    at once; with STA alone (the plates only serve as a reference) an unassignable trial gives
-    None instead."""
+    """:func:`plate_assignment` before any computing, so that a foot no plate carries fails CFP
+    at once; with STA or the plate-driven method (which fills a foot off the plates from the
+    kinematics) an unassignable trial gives None instead."""
     try:
         return plate_assignment(trial)
     except PlateAssignmentError:
-        if any(m in _PLATE_METHODS for m in methods):
+        if any(m in _ASSIGNED_METHODS for m in methods):
             raise
         return None
 
@@ -151,15 +155,23 @@ class MeasuredFeet:
     excluded: tuple[tuple[float, float], ...]
 
 
-def measured_feet(trial: Trial, assignment: dict | None, t_s: np.ndarray, *, plate_lag_s: float = 0.0) -> MeasuredFeet:
+def shared_plate_contacts(trial: Trial) -> tuple[tuple[float, float], ...]:
+    """The plate contacts that carry both feet at once, ``(start_s, end_s)`` each
+    (:func:`gaitlib.motion.events.contact_table`): no method shares a double support there by
+    that plate, and no foot is plate-driven on it."""
+    return tuple((c["start_s"], c["start_s"] + c["duration_s"])
+                 for c in gevents.contact_table(trial) if c["shared"])
+
+
+def measured_feet(trial: Trial, assignment: dict | None, t_s: np.ndarray, *, plate_lag_s: float = 0.0,
+                  excluded: tuple[tuple[float, float], ...] = ()) -> MeasuredFeet:
     """The plates under the feet at the kinematics' times ``t_s`` (s), each plate sample read
-    ``plate_lag_s`` later (:func:`gaitlib.kinetics.plate_agreement.plate_lag_scan`)."""
+    ``plate_lag_s`` later (:func:`gaitlib.kinetics.plate_agreement.plate_lag_scan`), by the
+    contact assignment of :func:`plate_assignment` (None without one: no measured feet)."""
     if assignment is None:
-        return MeasuredFeet(None, None, ())
+        return MeasuredFeet(None, None, tuple(excluded))
     wrenches = foot_plate_wrenches(trial, assignment, t_s + plate_lag_s)
     by_side = {s: v[0][0] for s, v in assignment.items() if len(v) == 1 and v[0][1] is None} or None
     if by_side is not None and set(by_side) != set(SIDES):
         by_side = None
-    excluded = tuple((c["start_s"], c["start_s"] + c["duration_s"])
-                     for c in gevents.contact_table(trial) if c["shared"])
-    return MeasuredFeet(wrenches, by_side, excluded)
+    return MeasuredFeet(wrenches, by_side, tuple(excluded))

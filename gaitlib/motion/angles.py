@@ -98,9 +98,11 @@ def compare_with_pig(trial: Trial, model: pin.Model, q: np.ndarray, *, valid: np
     for name, spec in table.items():
         ours_all, pig_all = [], []
         for side, (S, s) in SIDES.items():
-            label = spec["label"].format(S=S)
-            if label not in trial.output_labels:
+            found = [lab.format(S=S) for lab in (spec["label"], *spec.get("aliases", ()))
+                     if lab.format(S=S) in trial.output_labels]
+            if not found:
                 continue
+            label = found[0]
             pig = np.degrees(trial.model_output(label).values[:, 0])
             ours = ours_by_side[side][name]
             ok = np.isfinite(pig) & np.isfinite(ours) & (True if valid is None else valid)

@@ -47,6 +47,7 @@ from scipy.signal import find_peaks
 
 from gaitlib.core.errors import EventError
 from gaitlib.io.c3d import contiguous_runs
+from gaitlib.io.forceplates import plate_noise
 from gaitlib.io.trial import GaitEvent, Trial
 from gaitlib.motion.signal import lowpass
 
@@ -132,13 +133,15 @@ def _foot_centre(trial: Trial, side: str, feet: FootMarkers | None = None) -> np
 class PlateContact:
     """A period during which one plate's vertical force exceeds the threshold.
 
-    ``first``/``last`` are analog sample indices; ``side`` is the foot nearest the mean COP.
+    ``first``/``last`` are analog sample indices; ``side`` is the foot nearest the mean COP;
+    ``threshold_N`` the plate's contact threshold (:func:`plate_contacts`).
     """
 
     plate: int
     first: int
     last: int
     side: str
+    threshold_N: float = 20.0
 
 
 def plate_contacts(
@@ -147,7 +150,11 @@ def plate_contacts(
 ) -> list[PlateContact]:
     """Contacts on every plate, each assigned to the foot whose centre (heel–toe midpoint)
     is nearest, on average, to the contact's centre of pressure. Gaps and contacts shorter
-    than ``min_contact_s`` are treated as noise and merged."""
+    than ``min_contact_s`` are treated as noise and merged.
+
+    A plate's threshold is ``threshold_N`` or, on a noisy plate, five standard deviations of
+    its unloaded noise (:func:`gaitlib.io.forceplates.plate_noise`), whichever is larger: noise
+    never starts or ends a contact."""
     if not trial.plates:
         raise EventError(f"{trial.path}: the trial has no force plates")
     t_an = trial.analog_time_s
@@ -156,12 +163,13 @@ def plate_contacts(
     min_len = int(round(min_contact_s * trial.analog_rate_hz))
     out = []
     for plate in trial.plates:
-        loaded = plate.force_N[:, 2] > threshold_N
+        plate_threshold = max(threshold_N, plate_noise(plate).threshold_N)
+        loaded = plate.force_N[:, 2] > plate_threshold
         for value in (False, True):
             for a, b in contiguous_runs(loaded == value):
                 if b - a + 1 < min_len and a > 0 and b < len(loaded) - 1:
                     loaded[a:b + 1] = not value
-        cop = plate.cop_m(threshold_N=threshold_N)
+        cop = plate.cop_m(threshold_N=plate_threshold)
         for a, b in contiguous_runs(loaded):
             frames = np.clip(np.round(t_an[a:b + 1] * trial.marker_rate_hz).astype(int)
                              - trial.first_frame, 0, trial.n_frames - 1)
@@ -172,7 +180,7 @@ def plate_contacts(
             other = "left" if side == "right" else "right"
             if inside[side] < 0.5 <= inside[other]:  # the COP points at a foot that is not on the plate
                 side = other
-            out.append(PlateContact(plate=plate.index, first=a, last=b, side=side))
+            out.append(PlateContact(plate=plate.index, first=a, last=b, side=side, threshold_N=plate_threshold))
     return out
 
 
@@ -219,9 +227,9 @@ def detect_events_plates(
     for c in plate_contacts(trial, threshold_N=threshold_N, min_contact_s=min_contact_s, feet=feet):
         fz = trial.plates[c.plate].force_N[:, 2]
         if c.first > 0:
-            events.append(_event(trial, _crossing_time(t_an, fz, c.first - 1, threshold_N), c.side, "foot_strike"))
+            events.append(_event(trial, _crossing_time(t_an, fz, c.first - 1, c.threshold_N), c.side, "foot_strike"))
         if c.last < len(fz) - 1:
-            events.append(_event(trial, _crossing_time(t_an, fz, c.last, threshold_N), c.side, "foot_off"))
+            events.append(_event(trial, _crossing_time(t_an, fz, c.last, c.threshold_N), c.side, "foot_off"))
     return sorted(events, key=lambda e: e.time_s)
 
 
@@ -332,7 +340,7 @@ def _hybrid_unload(trial: Trial, *, threshold_N: float, min_contact_s: float, fe
     shared_starts: list[GaitEvent] = []  # the first foot on an unloaded plate: a clean strike
     for c in contacts:
         fz = trial.plates[c.plate].force_N[:, 2]
-        start = _event(trial, _crossing_time(t_an, fz, c.first - 1, threshold_N), c.side, "foot_strike") \
+        start = _event(trial, _crossing_time(t_an, fz, c.first - 1, c.threshold_N), c.side, "foot_strike") \
             if c.first > 0 else None
         if c in shared:
             if start is not None:
@@ -341,7 +349,7 @@ def _hybrid_unload(trial: Trial, *, threshold_N: float, min_contact_s: float, fe
         if start is not None:
             crossings.append(start)
         if c.last < n_an - 1:
-            crossings.append(_event(trial, _crossing_time(t_an, fz, c.last, threshold_N), c.side, "foot_off"))
+            crossings.append(_event(trial, _crossing_time(t_an, fz, c.last, c.threshold_N), c.side, "foot_off"))
 
     def near(e: GaitEvent, pool: Sequence[GaitEvent], shift_s: float) -> GaitEvent | None:
         cands = [x for x in pool if x.side == e.side and x.kind == e.kind and abs(x.time_s - e.time_s - shift_s) <= search_s]

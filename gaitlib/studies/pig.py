@@ -70,6 +70,9 @@ __all__ = [
     "torques_in_lab",
     "pig_comparison",
     "pig_knee_centre_offset_mm",
+    "lab_file_agreement",
+    "plate_driven_windows",
+    "stride_curves_against_pig",
 ]
 
 #: joint → (our joint name prefix, PiG output label pattern, sign s with ours_Y = s · PiG_x)
@@ -361,4 +364,72 @@ def pig_knee_centre_offset_mm(res: TrialIDA) -> dict[str, float]:
     for side in SIDES:
         ours = frame_positions(res.model, res.motion.q, f"J_knee_{side[0]}")
         out[side] = float(1000 * np.nanmedian(pig.segment_origin_anterior_offset_m(res.trial, "hip", side, ours)))
+    return out
+
+
+def plate_driven_windows(res: TrialIDA, *, method: str = "plates") -> dict[str, np.ndarray]:
+    """Per stance leg, the frames of single support in which the stance foot's wrench is its
+    own plate's (``source == "plate"`` of the plate-driven method): where Plug-in-Gait and we
+    take the same measured input, (n,) bool each."""
+    source = res.sharing[method].source
+    out = {}
+    for side in SIDES:
+        w = np.zeros(len(res.motion.t_s), dtype=bool)
+        for ph in res.phases:
+            if ph.kind == "single" and ph.stance == side:
+                w |= res.phase_mask(ph)
+        out[side] = w & (source[side] == "plate")
+    return out
+
+
+def lab_file_agreement(res: TrialIDA, *, methods: Sequence[str] = ("plates",), reference: str = "plates") -> dict:
+    """Our sagittal hip, knee and ankle moments against the Plug-in-Gait moments stored in the
+    file, on the single supports where the stance foot is plate-driven (:func:`plate_driven_windows`
+    of ``reference``): Pearson r, RMSE and mean difference (ours − PiG) in N·m/kg per joint, for
+    each of ``methods`` on the same frames (our torques projected on PiG's own medio-lateral axis
+    of the distal segment, PiG as stored: conventions in the module docstring).
+
+    Returns
+    -------
+    dict
+        ``{method: {joint: {"r", "rmse_Nm_per_kg", "mean_difference_Nm_per_kg", "n_frames"}}}``.
+    """
+    mass = res.trial.subject.require_mass()
+    windows = plate_driven_windows(res, method=reference)
+    ref = pig_sagittal(res.trial)
+    out = {}
+    for m in methods:
+        ours = sagittal_in_pig_frames(res.model, res.motion.q, res.torques[m], res.trial)
+        c = compare_in_windows(ours, ref, windows)
+        out[m] = {j: {"r": v["r"], "rmse_Nm_per_kg": v["rmse_Nm"] / mass,
+                      "mean_difference_Nm_per_kg": v["mean_difference_Nm"] / mass, "n_frames": v["n_frames"]}
+                  for j, v in c.items()}
+    return out
+
+
+def stride_curves_against_pig(res: TrialIDA, *, method: str = "plates", n_points: int = 101) -> dict:
+    """Stride-normalised sagittal moments (N·m/kg; PiG's signs: extension / plantarflexion
+    positive), ours (``method``, in PiG's segment axes) and Plug-in-Gait's, per joint and side,
+    one row per complete stride of the trial's events (foot strike to foot strike).
+
+    Returns
+    -------
+    dict
+        ``{joint: {side: {"ours": (n_strides, n_points), "pig": (n_strides, n_points)}}}``.
+    """
+    from gaitlib.motion.events import stride_normalised, strides
+
+    mass = res.trial.subject.require_mass()
+    t = res.motion.t_s
+    ours = sagittal_in_pig_frames(res.model, res.motion.q, res.torques[method], res.trial)
+    ref = pig_sagittal(res.trial)
+    out: dict = {}
+    for joint, (_, _, sign) in PIG_SAGITTAL.items():
+        out[joint] = {}
+        for side in SIDES:
+            st = strides(res.trial.events, side)
+            if not st:
+                continue
+            out[joint][side] = {key: stride_normalised(sign * series[(joint, side)] / mass, t, st, n_points=n_points)
+                                for key, series in (("ours", ours), ("pig", ref))}
     return out

@@ -21,6 +21,7 @@ from gaitlib.book.plotting.data import (
     marker_trajectories,
     stick_views,
 )
+from gaitlib.book.plotting.lab_files import lab_moments_vs_pig
 from gaitlib.book.plotting.ida import (
     joint_moments_per_stride,
     pig_single_support_scatter,

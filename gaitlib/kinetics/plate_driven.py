@@ -1,0 +1,419 @@
+"""Plate-driven foot wrenches: what a gait lab trusts, and the chain's default (method ``plates``).
+
+Plug-in-Gait, Visual3D and OpenSim's ID tool drive the joint moments bottom-up with the force
+plate under each foot. So does this method wherever a plate measures one foot alone:
+
+* **plate** — the foot stands wholly on plates (its heel and toe markers, projected on the
+  floor, lie on plate surfaces) that no other foot in stance touches: its wrench is what those
+  plates measure, zero below each plate's contact threshold (:func:`plate_noise`), never
+  pulling (Fz < 0 is zero). A foot in stance (by the events) whose plates read less than their
+  threshold is not measured by them: its light load is taken from the kinematics below
+  rather than set to zero (zeroing it would move up to the threshold's force onto the other
+  foot, half a step away: 50 N·m at the other ankle with 110 N thresholds).
+* **cfp** — a stance foot the plates do not measure alone, beside a foot they do (or a foot in
+  swing): it gets G̃ minus the other foot's wrench. This is the principle of the corrected
+  force plates (thesis Eq. 4.8): the kinematics' residual goes to the foot the plates do not
+  see; in single support it is G̃ itself, as in the thesis's single support (Section 4.4).
+* **sta** — both feet in stance and neither measured alone (two feet on one plate, both off
+  the plates, a foot partly on a plate): G̃ shared by the smooth transition assumption,
+  Eq. (4.12)–(4.13) (:func:`gaitlib.kinetics.sharing.share_sta`).
+* **swing** — the foot is in swing by the events and over no plate: zero.
+* **none** — no rule applies (a frame outside every support phase with the foot off the
+  plates): NaN.
+
+Each frame's source is kept per foot (``PlateDrivenResult.source``), so a user sees where every
+moment came from. The dynamic residual G̃ − Σ plates on the frames where the plates measure the
+whole ground reaction (:func:`dynamic_residual`) is how a user sees that markers and plates
+disagree (the thesis's dynamic consistency, Section 4.4).
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import pinocchio as pin
+
+from gaitlib.core.errors import GaitlibWarning
+from gaitlib.io.forceplates import (
+    CONTACT_THRESHOLD_MIN_N,
+    NOISE_SIGMAS,
+    ForcePlate,
+    PlateNoise,
+    plate_noise,
+)
+from gaitlib.io.trial import Trial
+from gaitlib.kinetics.inverse_dynamics import IDAResult, foot_com_positions
+from gaitlib.kinetics.plates import SIDES, plate_wrench
+from gaitlib.kinetics.sharing import SharingResult, share_methods, share_sta
+from gaitlib.kinetics.wrench import Wrench
+from gaitlib.motion.coordinates import Motion
+from gaitlib.motion.events import Phase
+
+__all__ = [
+    "DynamicResidual",
+    "SOURCES",
+    "FootOnPlates",
+    "PlateDrivenResult",
+    "dynamic_residual",
+    "feet_on_plates",
+    "plate_weight_kg",
+    "share_all",
+    "share_by_plates",
+]
+
+#: Where a foot's wrench came from, frame by frame (see the module docstring).
+SOURCES = ("plate", "cfp", "sta", "swing", "none")
+
+#: A loaded plate counts as unloaded again only below this fraction of its threshold (hysteresis).
+RELEASE_FRACTION = 0.5
+
+
+def _loaded(fz: np.ndarray, threshold_N: float) -> np.ndarray:
+    """Contact by hysteresis: on above ``threshold_N``, off again below
+    ``RELEASE_FRACTION · threshold_N``; NaN samples are unloaded."""
+    on = np.nan_to_num(fz, nan=-np.inf) > threshold_N
+    keep = np.nan_to_num(fz, nan=-np.inf) > RELEASE_FRACTION * threshold_N
+    out = np.zeros(len(fz), dtype=bool)
+    state = False
+    for k in range(len(fz)):  # a simple two-threshold latch; 10⁴ samples per plate
+        state = on[k] or (state and keep[k])
+        out[k] = state
+    return out
+
+
+def _floored(plate: ForcePlate, noise: PlateNoise) -> ForcePlate:
+    """The plate with its wrench zeroed wherever it is not in contact (no COP is formed from
+    noise) and wherever the vertical force would pull (Fz < 0)."""
+    loaded = _loaded(plate.force_N[:, 2], noise.threshold_N) & (np.nan_to_num(plate.force_N[:, 2]) > 0.0)
+    m = loaded[:, None].astype(float)
+    return replace(plate, force_N=np.nan_to_num(plate.force_N) * m, moment_Nm=np.nan_to_num(plate.moment_Nm) * m)
+
+
+def _inside(plate: ForcePlate, points_m: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
+    """Whether each point (n, 3), projected along the plate normal, lies on the plate surface
+    (grown by ``margin_m``); NaN points are outside."""
+    R, c = plate.rotation, plate.corners_m.mean(axis=0)
+    half = np.abs((plate.corners_m - c) @ R).max(axis=0)
+    local = (np.asarray(points_m, dtype=float) - c) @ R
+    with np.errstate(invalid="ignore"):
+        return (np.abs(local[:, 0]) <= half[0] + margin_m) & (np.abs(local[:, 1]) <= half[1] + margin_m)
+
+
+@dataclass(frozen=True)
+class FootOnPlates:
+    """Per marker frame, which plates each foot touches.
+
+    ``whole[side]`` (n,) bool: heel and toe both on plate surfaces; ``plates[side]`` (n, n_plates)
+    bool: the plate under the heel or the toe; ``partial[side]`` (n,) bool: one of them on a
+    plate and the other off every plate.
+    """
+
+    whole: dict[str, np.ndarray]
+    plates: dict[str, np.ndarray]
+    partial: dict[str, np.ndarray]
+
+
+def feet_on_plates(trial: Trial, feet: Mapping[str, tuple[str, str]]) -> FootOnPlates:
+    """Which plates the heel and toe markers of each foot (``feet``: ``{side: (heel label, toe
+    label)}``, the protocol's ``[feet]`` table) stand on, frame by frame."""
+    whole, plates, partial = {}, {}, {}
+    for side in SIDES:
+        heel_label, toe_label = feet[side]
+        heel, toe = trial.marker(heel_label), trial.marker(toe_label)
+        on_heel = np.column_stack([_inside(p, heel) for p in trial.plates])
+        on_toe = np.column_stack([_inside(p, toe) for p in trial.plates])
+        whole[side] = on_heel.any(axis=1) & on_toe.any(axis=1)
+        plates[side] = on_heel | on_toe
+        partial[side] = on_heel.any(axis=1) ^ on_toe.any(axis=1)
+    return FootOnPlates(whole, plates, partial)
+
+
+@dataclass(frozen=True)
+class PlateDrivenResult(SharingResult):
+    """:class:`~gaitlib.kinetics.sharing.SharingResult` of the ``plates`` method, with each
+    foot's source per frame (``source[side]``: (n,) array of :data:`SOURCES`), the plates'
+    noise and thresholds, and the frames where a loaded foot stood partly on a plate."""
+
+    source: dict[str, np.ndarray] = field(default_factory=dict)
+    noise: tuple[PlateNoise, ...] = ()
+    partly_on_plate: dict[str, np.ndarray] = field(default_factory=dict)
+    #: Frames where every foot is in swing or wholly on plates: the plates then measure the
+    #: whole ground reaction (n,) bool, and the sum of all plates there (about the J1 ground point).
+    ground_on_plates: np.ndarray | None = None
+    plates_sum: Wrench | None = None
+
+    def source_counts(self) -> dict[str, dict[str, int]]:
+        """Frames of each source per foot."""
+        return {s: {k: int(np.sum(v == k)) for k in SOURCES} for s, v in self.source.items()}
+
+
+def _stance_masks(t: np.ndarray, phases: Sequence[Phase]) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray],
+                                                                    np.ndarray]:
+    """Per foot: in stance, in swing (by the phases); and frames inside any phase."""
+    stance = {s: np.zeros(len(t), dtype=bool) for s in SIDES}
+    swing = {s: np.zeros(len(t), dtype=bool) for s in SIDES}
+    covered = np.zeros(len(t), dtype=bool)
+    for ph in phases:
+        m = (t >= ph.start_s) & (t <= ph.end_s)
+        covered |= m
+        if ph.kind == "single":
+            stance[ph.stance] |= m
+            swing["left" if ph.stance == "right" else "right"] |= m
+        else:
+            stance["left"] |= m
+            stance["right"] |= m
+    for s in SIDES:
+        swing[s] &= ~stance[s]
+    return stance, swing, covered
+
+
+def share_by_plates(
+    trial: Trial,
+    ida: IDAResult,
+    motion: Motion,
+    model: pin.Model,
+    phases: Sequence[Phase],
+    feet: Mapping[str, tuple[str, str]],
+    *,
+    excluded: Sequence[tuple[float, float]] = (),
+    plate_lag_s: float = 0.0,
+) -> PlateDrivenResult:
+    """The ``plates`` method over the whole motion (rules in the module docstring).
+
+    Parameters
+    ----------
+    trial : Trial
+        Its plates and the heel/toe markers of ``feet``.
+    ida, motion, model
+        G̃ (:func:`gaitlib.kinetics.inverse_dynamics.inverse_dynamics`), the motion and the
+        model (foot COM for STA).
+    phases : sequence of Phase
+        Support phases (:func:`gaitlib.motion.events.support_phases_of`).
+    feet : mapping
+        ``{side: (heel label, toe label)}``.
+    excluded : sequence of (t0, t1)
+        Contacts during which one plate carries both feet (no foot is alone on it then).
+    plate_lag_s : float
+        Read each plate sample this much later than the kinematics (s).
+
+    Returns
+    -------
+    PlateDrivenResult
+        Foot wrenches about the ground projection of J1 (lab frame), as every sharing method.
+    """
+    t = motion.t_s
+    n = len(t)
+    point = ida.ground_point_m
+    total = ida.total.at(point)
+    noise = tuple(plate_noise(p) for p in trial.plates)
+    factor = int(round(trial.analog_rate_hz / trial.marker_rate_hz))
+    floored = [_floored(p, nz) for p, nz in zip(trial.plates, noise)]
+    if factor > 1:
+        floored = [p.resampled(factor) for p in floored]
+    measured = [plate_wrench(p, t + plate_lag_s, trial.time_s).at(point) for p in floored]
+    on = feet_on_plates(trial, feet)
+    stance, swing, covered = _stance_masks(t, phases)
+    shared_plate = np.zeros(n, dtype=bool)
+    for a, b in excluded:
+        shared_plate |= (t >= a) & (t <= b)
+
+    # what the plates under each foot read (floored), and whether the foot is plate-driven: whole
+    # on plates that no other foot in stance (or of unknown state) touches, and either loaded above
+    # the plates' thresholds or not in stance (a stance foot whose plate reads less than its
+    # threshold is not measured by it: its light load is left to the kinematics, not set to zero)
+    zeros = np.zeros((n, 3))
+    under = {}
+    for s in SIDES:
+        F, M = zeros.copy(), zeros.copy()
+        for k, w in enumerate(measured):
+            sel = on.plates[s][:, k]
+            F[sel] += w.force_N[sel]
+            M[sel] += w.moment_Nm[sel]
+        under[s] = (F, M)
+    driven = {}
+    for s in SIDES:
+        o = "left" if s == "right" else "right"
+        other_may_load = on.plates[o] & ~swing[o][:, None]
+        alone = ~(on.plates[s] & other_may_load).any(axis=1)
+        loaded = under[s][0][:, 2] > 0.0
+        driven[s] = on.whole[s] & alone & ~shared_plate & (loaded | ~stance[s])
+    wrench = {s: Wrench(np.full((n, 3), np.nan), np.full((n, 3), np.nan), point) for s in SIDES}
+    source = {s: np.full(n, "none", dtype=object) for s in SIDES}
+    for s in SIDES:
+        F, M = under[s]
+        d = driven[s]
+        wrench[s].force_N[d], wrench[s].moment_Nm[d] = F[d], M[d]
+        source[s][d] = "plate"
+        sw = swing[s] & ~d
+        wrench[s].force_N[sw], wrench[s].moment_Nm[sw] = 0.0, 0.0
+        source[s][sw] = "swing"
+
+    # fill: one stance foot unmeasured, the other known (measured or in swing) → G̃ − other
+    for s in SIDES:
+        o = "left" if s == "right" else "right"
+        fill = stance[s] & ~driven[s] & (driven[o] | swing[o])
+        other_F = np.where(swing[o][:, None] & ~driven[o][:, None], 0.0, wrench[o].force_N)
+        other_M = np.where(swing[o][:, None] & ~driven[o][:, None], 0.0, wrench[o].moment_Nm)
+        wrench[s].force_N[fill] = total.force_N[fill] - other_F[fill]
+        wrench[s].moment_Nm[fill] = total.moment_Nm[fill] - other_M[fill]
+        source[s][fill] = "cfp"
+
+    # both in stance and neither measured: STA over each double support
+    com = None
+    shared = []
+    for ph in phases:
+        if ph.kind != "double":
+            continue
+        idx = np.flatnonzero((t >= ph.start_s) & (t <= ph.end_s))
+        need = idx[~driven["left"][idx] & ~driven["right"][idx]]
+        if need.size == 0:
+            shared.append(ph)
+            continue
+        if com is None:
+            com = {s: foot_com_positions(model, motion.q, s) for s in SIDES}
+        tr, ld = share_sta(total.select(idx), com[ph.trailing][idx], t[idx], ph.start_s, ph.end_s)
+        pos = np.searchsorted(idx, need)
+        for side, w in ((ph.trailing, tr), (ph.leading, ld)):
+            w = w.at(point[idx])
+            wrench[side].force_N[need] = w.force_N[pos]
+            wrench[side].moment_Nm[need] = w.moment_Nm[pos]
+            source[side][need] = "sta"
+        shared.append(ph)
+
+    partly = {s: on.partial[s] & stance[s] & ~driven[s] for s in SIDES}
+    _warn_partly_on_plate(trial, t, partly)
+    ground_on_plates = np.ones(n, dtype=bool)
+    for s in SIDES:
+        ground_on_plates &= swing[s] | on.whole[s]
+    plates_sum = Wrench(np.sum([w.force_N for w in measured], axis=0), np.sum([w.moment_Nm for w in measured], axis=0),
+                        point)
+    return PlateDrivenResult(method="plates", feet=wrench, shared=tuple(shared), skipped=(),
+                             source=source, noise=noise, partly_on_plate=partly, ground_on_plates=ground_on_plates,
+                             plates_sum=plates_sum)
+
+
+def _warn_partly_on_plate(trial: Trial, t: np.ndarray, partly: Mapping[str, np.ndarray]) -> None:
+    from gaitlib.io.c3d import contiguous_runs
+
+    for side, mask in partly.items():
+        runs = [(a, b) for a, b in contiguous_runs(mask) if b - a + 1 >= max(int(0.05 * trial.marker_rate_hz), 1)]
+        if runs:
+            spans = ", ".join(f"{t[a]:.2f}–{t[b]:.2f} s" for a, b in runs[:4]) + (" …" if len(runs) > 4 else "")
+            warnings.warn(f"{trial.path}: the {side} foot stands partly on a plate at {spans} "
+                          f"({int(mask.sum())} frames): not plate-driven there (its wrench comes from the "
+                          "kinematics: cfp or sta in foot_wrenches.csv)", GaitlibWarning, stacklevel=3)
+
+
+def share_all(trial: Trial, ida: IDAResult, motion: Motion, model: pin.Model, plates: dict[str, Wrench] | None,
+              phases: Sequence[Phase], *, methods: Sequence[str], feet: Mapping[str, tuple[str, str]],
+              excluded: Sequence[tuple[float, float]] = (), plate_lag_s: float = 0.0) -> dict[str, SharingResult]:
+    """Every asked sharing method: ``plates`` (:func:`share_by_plates`) and the thesis's
+    ``cfp``, ``cfp1``, ``sta`` (:func:`gaitlib.kinetics.sharing.share_methods`), in the order asked."""
+    others = [m for m in methods if m != "plates"]
+    out = share_methods(ida, motion, model, plates or {}, phases, methods=others, excluded=excluded) if others else {}
+    if "plates" in methods:
+        out["plates"] = share_by_plates(trial, ida, motion, model, phases, feet, excluded=excluded,
+                                        plate_lag_s=plate_lag_s)
+    return {m: out[m] for m in methods}
+
+
+@dataclass(frozen=True)
+class DynamicResidual:
+    """G̃ − Σ plates on the frames where the plates measure the whole ground reaction: force
+    in % body weight, moment (about the ground projection of J1) in N·m."""
+
+    n_frames: int
+    force_rms_pct_bw: float
+    force_max_pct_bw: float
+    moment_rms_Nm: float
+    moment_max_Nm: float
+    force_rms_axes_pct_bw: tuple[float, float, float]
+
+    def as_dict(self) -> dict:
+        return {"n_frames": self.n_frames, "force_rms_pct_bw": self.force_rms_pct_bw,
+                "force_max_pct_bw": self.force_max_pct_bw, "moment_rms_Nm": self.moment_rms_Nm,
+                "moment_max_Nm": self.moment_max_Nm, "force_rms_xyz_pct_bw": list(self.force_rms_axes_pct_bw)}
+
+
+def dynamic_residual(result: PlateDrivenResult, ida: IDAResult, *, mass_kg: float) -> DynamicResidual:
+    """The thesis's dynamic (in)consistency (Section 4.4) between markers and plates: G̃ minus
+    the sum of every plate, on the frames where each foot is in swing or wholly on plates (the
+    plates then measure the whole ground reaction; ``result.ground_on_plates``)."""
+    total = ida.total.at(ida.ground_point_m)
+    whole = result.ground_on_plates
+    if whole is None or not whole.any():
+        nan = float("nan")
+        return DynamicResidual(0, nan, nan, nan, nan, (nan, nan, nan))
+    bw = mass_kg * 9.81
+    dF = (total.force_N - result.plates_sum.force_N)[whole]
+    dM = (total.moment_Nm - result.plates_sum.moment_Nm)[whole]
+    fn, mn = np.linalg.norm(dF, axis=1), np.linalg.norm(dM, axis=1)
+    return DynamicResidual(
+        n_frames=int(whole.sum()),
+        force_rms_pct_bw=float(100 * np.sqrt(np.mean(fn**2)) / bw),
+        force_max_pct_bw=float(100 * fn.max() / bw),
+        moment_rms_Nm=float(np.sqrt(np.mean(mn**2))),
+        moment_max_Nm=float(mn.max()),
+        force_rms_axes_pct_bw=tuple(float(100 * np.sqrt(np.mean(dF[:, i] ** 2)) / bw) for i in range(3)),
+    )
+
+
+def plate_weight_kg(trial: Trial, feet: Mapping[str, tuple[str, str]], phases: Sequence[Phase],
+                    *, excluded: Sequence[tuple[float, float]] = ()) -> tuple[float | None, str]:
+    """Body mass (kg) weighed by the plates, and on which windows.
+
+    Over whole strides of steady walking the body's mean vertical acceleration is zero, so the
+    mean vertical ground reaction is the weight: strides (foot strike to foot strike of the
+    foot with most strikes) during which every foot is in swing or wholly on plates qualify (a
+    split-belt treadmill with a plate per belt). Overground most steps miss the plates; then
+    the single supports whose stance foot stands alone and wholly on plates are used: over a
+    single support the mean vertical force is 0.91–0.97 of the weight on real walks, within
+    the check's 15 % tolerance. ``(None, reason)`` when no window qualifies.
+    """
+    if not trial.plates:
+        return None, "no force plates"
+    if set(feet) != set(SIDES):
+        return None, "no heel and toe markers of both feet in the protocol"
+    t = trial.time_s
+    on = feet_on_plates(trial, feet)
+    factor = int(round(trial.analog_rate_hz / trial.marker_rate_hz))
+    fz = [plate_wrench(p.resampled(factor) if factor > 1 else p, t, t).force_N[:, 2] for p in trial.plates]
+    fz_all = np.sum(fz, axis=0)
+    stance, swing, _ = _stance_masks(t, phases)
+    ground_on_plates = np.ones(len(t), dtype=bool)
+    for s in SIDES:
+        ground_on_plates &= swing[s] | on.whole[s]
+    strikes = {s: sorted(e.time_s for e in trial.events if e.side == s and e.kind == "foot_strike") for s in SIDES}
+    side = max(SIDES, key=lambda s: len(strikes[s]))
+    used, total_fz, n = [], 0.0, 0
+    for a, b in zip(strikes[side][:-1], strikes[side][1:]):
+        m = (t >= a) & (t < b)
+        if m.sum() >= 3 and ground_on_plates[m].all() and np.isfinite(fz_all[m]).all():
+            total_fz += float(fz_all[m].sum())
+            n += int(m.sum())
+            used.append(f"{a:.2f}–{b:.2f} s")
+    if n:
+        return total_fz / n / 9.81, f"{len(used)} whole strides ({', '.join(used[:3])}{' …' if len(used) > 3 else ''})"
+    shared = np.zeros(len(t), dtype=bool)
+    for a, b in excluded:
+        shared |= (t >= a) & (t <= b)
+    for ph in phases:
+        if ph.kind != "single":
+            continue
+        m = (t >= ph.start_s) & (t <= ph.end_s)
+        s = ph.stance  # the other foot is in swing: it loads no plate, even passing over one
+        if m.sum() < 3 or not on.whole[s][m].all() or shared[m].any():
+            continue
+        under = on.plates[s][m].any(axis=0)
+        f = np.sum([fz[k][m] for k in np.flatnonzero(under)], axis=0)
+        if not np.isfinite(f).all():
+            continue
+        total_fz += float(f.sum())
+        n += int(m.sum())
+        used.append(f"{s} {ph.start_s:.2f}–{ph.end_s:.2f} s")
+    if not n:
+        return None, "no whole stride on the plates and no single support with the stance foot alone and wholly on a plate"
+    return total_fz / n / 9.81, f"{len(used)} single supports ({', '.join(used[:3])}{' …' if len(used) > 3 else ''})"
