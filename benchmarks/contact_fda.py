@@ -94,7 +94,7 @@ def main(workers: int = 2, evals: int = 10000, side: str = "right") -> None:
         atexit.register(shutil.rmtree, fresh, ignore_errors=True)
     # ---- the identification as a user runs it: setup + compile + CMA-ES -------------------
     t_all, cpu_all = time.perf_counter(), _cpu_s()
-    tc = C.prepare_trial(run_ida(load_trial(trial_path())))
+    tc = C.prepare_trial(run_ida(load_trial(trial_path()), support_clamp=False))
     out = read_results("benchmarks_contact")
     ida_fit = C.Identification.from_record(out["normal_fit"]["fit"])
     st = FC.stance(tc, side)
@@ -196,7 +196,7 @@ def main(workers: int = 2, evals: int = 10000, side: str = "right") -> None:
 
 
 def pd_only(side: str = "right") -> None:
-    tc = C.prepare_trial(run_ida(load_trial(trial_path())))
+    tc = C.prepare_trial(run_ida(load_trial(trial_path()), support_clamp=False))
     out = read_results("benchmarks_contact")
     st = FC.stance(tc, side)
     x0 = np.asarray(out["fda"]["start"]["x"])

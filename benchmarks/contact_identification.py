@@ -46,7 +46,7 @@ def only(name: str, workers: int = 2, evals: int = 12000) -> None:
     keep the other stored results."""
     from gaitlib.book.results import read_results
 
-    tc = C.prepare_trial(run_ida(load_trial(trial_path())))
+    tc = C.prepare_trial(run_ida(load_trial(trial_path()), support_clamp=False))
     out = read_results("benchmarks_contact", **_directory())
     if name == "speed":
         with ProcessPoolExecutor(workers) as ex:
@@ -75,7 +75,7 @@ def _report(out: dict, workers: int) -> None:
 
 def main(workers: int = 2, evals: int = 12000) -> None:
     t_all = time.perf_counter()
-    tc = C.prepare_trial(run_ida(load_trial(trial_path())))
+    tc = C.prepare_trial(run_ida(load_trial(trial_path()), support_clamp=False))
     out = {"max_evaluations": evals, "seed": 1, "workers": workers,
            "belt_speed_m_s": tc.belt_speed_m_s, "sphere_z_m": {s: k.sphere_z_m for s, k in tc.kin.items()}}
     for name, fn in _steps(tc, evals):

@@ -96,10 +96,11 @@ def write_synthetic_c3d(
 
 @pytest.fixture(scope="session")
 def trial_ida(trial):
-    """The whole Chapter 4 chain on the real trial (about 3 s)."""
+    """The whole Chapter 4 chain on the real trial (about 3 s), the thesis's STA (no support
+    clamp), as chapters 03, 05 and 06 run it."""
     from gaitlib.kinetics.pipeline import run_ida
 
-    return run_ida(trial)
+    return run_ida(trial, support_clamp=False)
 
 
 @pytest.fixture(scope="session")

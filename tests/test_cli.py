@@ -88,15 +88,19 @@ def test_cli_needs_mass(tmp_path, modified_c3d, capsys):
 
 def test_cli_full_body_plug_in_gait_without_plates(tmp_path, fullbody_file, capsys):
     """The pyc3dsample walk: pig_full detected, its zero plates ignored, STA from kinematics,
-    moments for the 17 joints of the thesis model; C7's lost frames are NaN, not invented."""
+    moments for the 17 joints of the thesis model; C7's lost frames are NaN, not invented.
+    STA's COPs are kept in the feet (run_ida's support clamp), so the sagittal hip, knee and
+    ankle moments stay within 2.5 N·m/kg and the root keeps the moment the clamp removed."""
     out = tmp_path / "fb"
     assert main(["ida", str(fullbody_file), "--out", str(out)]) == 0
     err = capsys.readouterr().err
     assert "marker protocol: pig_full (detected)" in err and "sharing by STA from kinematics alone" in err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["model"] == {"nv": 57, "segments": 18} and summary["sharing"] == "sta"
-    assert summary["undetermined_frames"] == 20 and summary["residual_root_wrench_max"] < 1e-8
+    assert summary["undetermined_frames"] == 20 and summary["residual_root_wrench_max"] > 10.0
     csv = np.genfromtxt(out / "joint_moments.csv", delimiter=",", names=True)
+    for joint in ("hip_l", "hip_r", "knee_l", "knee_r", "ankle_l", "ankle_r"):
+        assert np.nanmax(np.abs(csv[f"{joint}_moment_y"])) < 2.5 * summary["subject"]["mass_kg"]
     for joint in ("cervical", "atlanto", "shoulder_l", "elbow_r", "wrist_l", "mtp_r", "knee_l"):
         assert f"{joint}_moment_y" in csv.dtype.names
     assert np.isnan(csv["shoulder_r_moment_y"][190:]).all() and np.isfinite(csv["knee_r_moment_y"][20:170]).all()

@@ -67,10 +67,100 @@ def test_pig_conventions_give_positive_correlation(trial_ida):
 
 
 def test_no_plates_refuses_cfp_and_allows_sta(trial):
+    """STA as the thesis has it (no support clamp) adds up to G̃: no root wrench."""
     with pytest.raises(P_plates.NoPlatesError, match="only STA"):
         P.run_ida(replace(trial, plates=()))
-    res = P.run_ida(replace(trial, plates=()), methods=("sta",))
+    res = P.run_ida(replace(trial, plates=()), methods=("sta",), support_clamp=False)
     assert np.nanmax(np.abs(res.torques["sta"][:, :6])) < 1e-8
+    assert res.support is None and res.sharing["sta"].cop_clamped is None
+
+
+@pytest.fixture(scope="module")
+def clamped_ida(trial):
+    """The chain with its default support clamp (CFP and STA)."""
+    return P.run_ida(trial, methods=("cfp", "sta"))
+
+
+def _cop_on_floor(w) -> np.ndarray:
+    """COP on z = 0 by hand from the moment about the lab origin: x = −M_y/F_z, y = M_x/F_z."""
+    m = w.at(np.zeros(3)).moment_Nm
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.column_stack([-m[:, 1], m[:, 0]]) / w.force_N[:, 2:3]
+
+
+def _outside_mm(res, side: str, cop: np.ndarray) -> np.ndarray:
+    """Distance (mm) of each COP from the foot's heel–toe segment beyond the support's half-width,
+    recomputed from the trial's own heel and toe markers."""
+    heel_label, toe_label = res.protocol.feet[side]
+    h, t = res.trial.marker(heel_label)[:, :2], res.trial.marker(toe_label)[:, :2]
+    seg = t - h
+    a = np.clip(np.einsum("ni,ni->n", cop - h, seg) / np.einsum("ni,ni->n", seg, seg), 0.0, 1.0)
+    dist = np.linalg.norm(cop - (h + a[:, None] * seg), axis=1)
+    return 1000 * (dist - res.support[side].half_width_m)
+
+
+def test_support_clamp_keeps_sta_cops_in_the_feet_and_leaves_cfp_alone(trial_ida, clamped_ida):
+    """Default chain: every loaded STA foot's COP lies within the half-width of its heel–toe
+    segment (unclamped, some lie decimetres out); forces are STA's own; the root is left with
+    a pure moment, the residual of the clamp. CFP (measured plates) is not touched."""
+    res, ref = clamped_ida, trial_ida
+    assert res.sharing["cfp"].cop_clamped is None
+    np.testing.assert_array_equal(res.torques["cfp"], ref.torques["cfp"])
+    sh, sh0 = res.sharing["sta"], ref.sharing["sta"]
+    for side in ("left", "right"):
+        w, w0 = sh.feet[side], sh0.feet[side]
+        np.testing.assert_array_equal(w.force_N, w0.force_N)
+        loaded = w.force_N[:, 2] > 20.0
+        assert loaded.sum() > 600
+        assert _outside_mm(res, side, _cop_on_floor(w))[loaded].max() < 1e-6
+        assert _outside_mm(res, side, _cop_on_floor(w0))[loaded].max() > 50.0
+        flags = sh.cop_clamped[side]
+        assert 0.05 < flags[loaded].mean() < 0.5
+        np.testing.assert_array_equal(w.moment_Nm[~flags], w0.moment_Nm[~flags])
+    tau = res.torques["sta"]
+    ok = np.isfinite(tau).all(axis=1)
+    resid = sh.residual(res.ground_total())
+    assert np.abs(tau[ok, :3]).max() < 1e-8 and np.abs(resid.force_N[ok]).max() < 1e-8
+    np.testing.assert_allclose(np.linalg.norm(tau[ok, 3:6], axis=1), np.linalg.norm(resid.moment_Nm[ok], axis=1),
+                               atol=1e-8)
+    assert np.linalg.norm(resid.moment_Nm[ok], axis=1).max() > 10.0
+
+
+def test_add_sharing_and_resampling_follow_the_clamp(trial_ida, clamped_ida):
+    """add_sharing clamps as run_ida did (or not); resample_ida at the frame times gives the
+    clamped STA feet of run_ida again."""
+    assert P.add_sharing(clamped_ida, "sta_as_printed").sharing["sta_as_printed"].cop_clamped is not None
+    assert P.add_sharing(trial_ida, "sta_as_printed").sharing["sta_as_printed"].cop_clamped is None
+    r = P.resample_ida(clamped_ida, clamped_ida.motion.t_s, methods=("sta",))
+    for side in ("left", "right"):
+        a, b = r.sharing["sta"], clamped_ida.sharing["sta"]
+        np.testing.assert_array_equal(a.cop_clamped[side], b.cop_clamped[side])
+        np.testing.assert_allclose(a.feet[side].vector, b.feet[side].vector, atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def fullbody_sta(fullbody_trial):
+    """The full-body walk of chapter 02b (foot-velocity events), STA with the default clamp."""
+    walk = replace(fullbody_trial, events=tuple(P_events.detect_events_foot_velocity(fullbody_trial)))
+    return P.run_ida(walk, methods=("sta",))
+
+
+def test_support_clamp_brings_full_body_sagittal_moments_into_range(fullbody_sta):
+    """Kinematics-only STA on the Plug-in-Gait walk: without the clamp the ankle reaches
+    > 3 N·m/kg (walking peaks are about 1.5); with it, hip, knee and ankle stay within 2.5 N·m/kg."""
+    from gaitlib.kinetics.inverse_dynamics import joint_torques
+    from gaitlib.kinetics.sharing import share_trial
+
+    res = fullbody_sta
+    mass = res.trial.subject.mass_kg
+    after = P_pig.our_sagittal(res.model, res.torques["sta"])
+    free = share_trial(res.ida, res.motion, res.model, {}, res.phases, method="sta")
+    before = P_pig.our_sagittal(res.model, joint_torques(res.model, res.motion, free.feet,
+                                                          motion_torques=res.ida.tau_tilde))
+    assert max(np.nanmax(np.abs(before[("ankle", s)])) for s in ("left", "right")) / mass > 3.0
+    for key, v in after.items():
+        assert np.nanmax(np.abs(v)) / mass <= 2.5, key
+    assert all(0 < f.sum() < len(f) for f in res.sharing["sta"].cop_clamped.values())
 
 
 def test_resampled_ida_at_1ms_matches_the_frames_and_stays_consistent(trial_ida):

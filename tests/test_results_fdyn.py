@@ -19,7 +19,7 @@ def res() -> dict:
 
 @pytest.fixture(scope="module")
 def ida(trial):
-    return run_ida(trial)
+    return run_ida(trial, support_clamp=False)  # the thesis's STA, as the chapter
 
 
 @pytest.fixture(scope="module")

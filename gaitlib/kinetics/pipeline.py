@@ -18,6 +18,8 @@ RNEA (G̃)                   :func:`~gaitlib.kinetics.inverse_dynamics.inverse_d
 support phases             :func:`~gaitlib.motion.events.support_phases_of`
 measured foot wrenches     :func:`~gaitlib.kinetics.plates.measured_feet`
 sharing (CFP / CFP1 / STA) :func:`~gaitlib.kinetics.sharing.share_methods`
+STA's COPs in the feet     :func:`foot_supports`, :func:`~gaitlib.kinetics.sharing.clamp_to_support`
+                           (``support_clamp``; not in the thesis)
 joint torques              :func:`~gaitlib.kinetics.inverse_dynamics.torques_per_method`
 =========================  ==================================================================
 
@@ -52,7 +54,15 @@ from gaitlib.kinetics.plates import (
     foot_plate_wrenches,
     measured_feet,
 )
-from gaitlib.kinetics.sharing import SharingResult, share_methods, share_trial
+from gaitlib.kinetics.sharing import (
+    DERIVED_METHODS,
+    FootSupport,
+    SharingResult,
+    clamp_to_support,
+    foot_support,
+    share_methods,
+    share_trial,
+)
 from gaitlib.kinetics.wrench import Wrench
 from gaitlib.motion.consistency import ConsistencyResult, solve_consistency
 from gaitlib.motion.coordinates import Motion, smooth_motion, state_from_independent
@@ -64,6 +74,7 @@ from gaitlib.protocols.targets import Targets, thigh_shank_lengths
 
 __all__ = [
     "add_sharing",
+    "foot_supports",
     "resample_ida",
     "TrialIDA",
     "run_ida",
@@ -89,6 +100,9 @@ class TrialIDA:
     plate_of_side: dict[str, int] | None = None
     protocol: ResolvedProtocol | None = None
     plate_assignment: dict[str, tuple[tuple[int, np.ndarray | None], ...]] | None = None
+    #: The feet's support areas at ``motion.t_s`` when the STA feet were clamped to them
+    #: (``run_ida(support_clamp=True)``), else None.
+    support: dict[str, FootSupport] | None = None
 
     @property
     def model(self) -> pin.Model:
@@ -137,6 +151,7 @@ def run_ida(
     ssa: dict | None = None,
     spline_rmse_tolerance: float = 1e-5,
     plate_lag_s: float = 0.0,
+    support_clamp: bool = True,
 ) -> TrialIDA:
     """Run the Chapter 4 chain on a trial of any shipped (or given) protocol.
 
@@ -177,6 +192,13 @@ def run_ida(
     plate_lag_s : float
         Read each plate sample this much later than the kinematics (s; see
         :func:`plate_lag_scan`, about +0.01 s on the treadmill trial). Default 0: as recorded.
+    support_clamp : bool
+        Keep the centre of pressure of each foot of the STA methods (:data:`DERIVED_METHODS`,
+        whose foot wrenches are derived from G̃, in double and single support) inside the
+        foot's support area (:func:`foot_supports`, :func:`~gaitlib.kinetics.sharing.clamp_to_support`);
+        the moved feet no longer add up to G̃ exactly (:meth:`SharingResult.residual`, the root
+        entries of the torques). Default True; the thesis's STA (Eq. 4.12–4.13) has no such
+        clamp: ``False`` reproduces it. CFP and CFP1 are never clamped.
     """
     has_plates = check_plates_for(trial, methods)                       # kinetics: CFP needs loaded plates
     require_events(trial)                                                 # motion: events stored or detected
@@ -198,18 +220,83 @@ def run_ida(
     feet = measured_feet(trial, assignment, motion.t_s, plate_lag_s=plate_lag_s)  # kinetics: plates per foot
     sharing = share_methods(ida, motion, subject.model, feet.wrenches or {}, phases, methods=methods,
                             excluded=feet.excluded)                       # kinetics: CFP / CFP1 / STA
+    support = _supports_for(trial, resolved, motion.t_s, height_m, methods) if support_clamp else None
+    sharing = _clamped(sharing, support)                                  # kinetics: STA's COPs in the feet
     torques = torques_per_method(subject.model, motion, sharing, ida,
                                  unmeasured=cons.undetermined_frames)     # kinetics: joint torques
     return TrialIDA(trial=trial, targets=targets, subject=subject, consistency=cons, z_spline=spline,
                     motion=motion, ida=ida, plates=feet.wrenches, phases=phases, excluded=feet.excluded,
                     sharing=sharing, torques=torques, plate_of_side=feet.plate_of_side, protocol=resolved,
-                    plate_assignment=assignment)
+                    plate_assignment=assignment, support=support)
+
+
+def foot_supports(trial: Trial, protocol: ResolvedProtocol, t_s: np.ndarray, *,
+                  height_m: float | None = None) -> dict[str, FootSupport]:
+    """Each foot's support area at the times ``t_s`` (s): the heel–toe segment of the protocol's
+    heel and toe markers (``protocol.feet``; marker gaps filled by linear interpolation in time)
+    widened by half the foot breadth for the body height (:func:`~gaitlib.kinetics.sharing.foot_support`).
+
+    Parameters
+    ----------
+    trial : Trial
+    protocol : ResolvedProtocol
+    t_s : ndarray, shape (n,)
+    height_m : float, optional
+        Overrides the file's subject height.
+
+    Returns
+    -------
+    dict
+        ``{"left": FootSupport, "right": FootSupport}``, each (n, 3) markers.
+
+    Raises
+    ------
+    ValueError
+        A foot's heel or toe marker is not in the file, or never seen.
+    """
+    height = trial.subject.require_height() if height_m is None else float(height_m)
+    t_s = np.asarray(t_s, dtype=float)
+    out = {}
+    for side in SIDES:
+        if side not in protocol.feet:
+            raise ValueError(f"{trial.path}: protocol {protocol.protocol.name!r} has no heel/toe markers of the {side} "
+                             "foot in the file, so its support area is unknown; run_ida(support_clamp=False) skips it")
+        markers = []
+        for label in protocol.feet[side]:
+            x = trial.marker(label)
+            ok = np.isfinite(x).all(axis=1)
+            if not ok.any():
+                raise ValueError(f"{trial.path}: marker {label} of the {side} foot is never seen; "
+                                 "run_ida(support_clamp=False) skips the support clamp")
+            markers.append(np.column_stack([np.interp(t_s, trial.time_s[ok], x[ok, k]) for k in range(3)]))
+        out[side] = foot_support(markers[0], markers[1], height)
+    return out
+
+
+def _supports_for(trial: Trial, protocol: ResolvedProtocol, t_s: np.ndarray, height_m: float | None,
+                  methods: tuple[str, ...]) -> dict[str, FootSupport] | None:
+    """:func:`foot_supports`, or None when they cannot be built and no STA method needs them."""
+    try:
+        return foot_supports(trial, protocol, t_s, height_m=height_m)
+    except ValueError:
+        if any(m in DERIVED_METHODS for m in methods):
+            raise
+        return None
+
+
+def _clamped(sharing: dict[str, SharingResult], support: dict[str, FootSupport] | None) -> dict[str, SharingResult]:
+    """The STA results of ``sharing`` clamped to ``support`` (None: all unchanged)."""
+    if support is None:
+        return sharing
+    return {m: clamp_to_support(sh, support) if m in DERIVED_METHODS else sh for m, sh in sharing.items()}
 
 
 def add_sharing(res: TrialIDA, method: str) -> TrialIDA:
     """``res`` with one more sharing method (and its joint torques), e.g. ``"sta_as_printed"``,
-    computed on the same motion, plates, phases and exclusions as :func:`run_ida`."""
+    computed on the same motion, plates, phases and exclusions as :func:`run_ida` (and clamped
+    to the feet's support as it was, ``res.support``)."""
     sh = share_trial(res.ida, res.motion, res.model, res.plates or {}, res.phases, method=method, excluded=res.excluded)
+    sh = _clamped({method: sh}, res.support)[method]
     return replace(res, sharing={**res.sharing, method: sh},
                    torques={**res.torques, method: joint_torques(res.model, res.motion, sh.feet,
                                                                  motion_torques=res.ida.tau_tilde)})
@@ -230,7 +317,8 @@ class ResampledIDA:
 def resample_ida(res: TrialIDA, t_s: np.ndarray, *, methods: tuple[str, ...] | None = None) -> ResampledIDA:
     """Re-evaluate the chain at arbitrary times ``t_s`` (e.g. a 1 ms grid for forward
     dynamics): (q, v, a) from the splines of z, G̃ by RNEA, plates interpolated from the
-    analog samples (1000 Hz here), and the same sharing and joint torques as :func:`run_ida`.
+    analog samples (1000 Hz here), and the same sharing (with the same support clamp, the
+    feet's markers interpolated) and joint torques as :func:`run_ida`.
     """
     t_s = np.asarray(t_s, dtype=float)
     methods = tuple(res.sharing) if methods is None else methods
@@ -243,6 +331,8 @@ def resample_ida(res: TrialIDA, t_s: np.ndarray, *, methods: tuple[str, ...] | N
         plates = foot_plate_wrenches(res.trial, res.plate_assignment, t_s, marker_rate=False)
     sharing = {m: share_trial(ida, motion, res.model, plates or {}, res.phases, method=m, excluded=res.excluded)
                for m in methods}
+    support = None if res.support is None else {s: sup.interpolated(res.motion.t_s, t_s) for s, sup in res.support.items()}
+    sharing = _clamped(sharing, support)
     torques = {m: joint_torques(res.model, motion, sh.feet, motion_torques=ida.tau_tilde) for m, sh in sharing.items()}
     return ResampledIDA(motion=motion, ida=ida, plates=plates, sharing=sharing, torques=torques)
 

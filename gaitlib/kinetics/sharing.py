@@ -12,6 +12,13 @@ trailing foot):
 * :func:`share_sta` — smooth transition assumption (Ren et al. 2008), Eq. (4.12)–(4.13), with
   Ren's assignment of the two laws by default and the thesis's printed (swapped) one as an option.
 
+Not in the thesis: :func:`clamp_to_support` keeps the centre of pressure of each foot whose wrench
+is derived from G̃ (STA's feet, double and single support) inside that foot's support area
+(:class:`FootSupport`), which STA does not guarantee; :func:`gaitlib.kinetics.pipeline.run_ida`
+applies it to the STA methods by default (``support_clamp``). It keeps each foot's force and the
+free moment about its COP, so the feet then no longer add up to G̃ exactly
+(:meth:`SharingResult.residual`).
+
 References
 ----------
 Ren L, Jones RK, Howard D (2008). Whole body inverse dynamics over a complete gait cycle based
@@ -19,12 +26,15 @@ only on measured kinematics. J Biomech 41:2750–2759. doi:10.1016/j.jbiomech.20
 OpenSimRT (mitkof6/OpenSimRT), ``OpenSimRT/RealTime/src/GRFMPrediction.cpp``: Ren's STA with the
 bump law ("anteriorForceTransition", t_p = T_ds/3 of the whole double support) for the fore–aft
 force and ``exp(−(2t/T_ds)³)`` for the other components.
+Drillis R, Contini R (1966). Body segment parameters. Report 1166-03, Office of Vocational
+Rehabilitation, New York University; as drawn in Winter DA (2009). Biomechanics and Motor Control
+of Human Movement, 4th ed., Wiley, Fig. 4.1 (segment lengths as fractions of body height).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -47,6 +57,13 @@ __all__ = [
     "sta_shape_functions",
     "SharingResult",
     "share_trial",
+    "DERIVED_METHODS",
+    "FOOT_BREADTH_PER_HEIGHT",
+    "MIN_LOAD_N",
+    "FootSupport",
+    "clamp_cop",
+    "clamp_to_support",
+    "foot_support",
 ]
 
 
@@ -227,12 +244,29 @@ class SharingResult:
     foot has a zero wrench; frames outside the phases, and double supports this method could
     not share (listed in ``skipped`` with the reason), are NaN. ``shared`` lists the double
     supports that were shared.
+
+    ``cop_clamped`` is None unless :func:`clamp_to_support` was applied; then
+    ``cop_clamped[side]`` (n,) bool marks the frames whose centre of pressure it moved.
     """
 
     method: str
     feet: dict[str, Wrench]
     shared: tuple[Phase, ...]
     skipped: tuple[tuple[Phase, str], ...]
+    cop_clamped: dict[str, np.ndarray] | None = None
+
+    def residual(self, total: Wrench) -> Wrench:
+        """``G̃ − Σ feet`` about the moment point of ``total`` (forces N, moments N·m, (n, 3)).
+
+        Zero (to rounding) for every sharing of Eq. (4.8)–(4.13); after :func:`clamp_to_support`
+        its force is still zero and its moment is what the moved centres of pressure took away,
+        ``Σ_feet (c − c′) × F`` for loaded feet (see :func:`clamp_cop`): the wrench the pelvis
+        root of :func:`gaitlib.kinetics.inverse_dynamics.joint_torques` is left with.
+        """
+        out = total
+        for w in self.feet.values():
+            out = out - w
+        return out
 
 
 def share_trial(
@@ -321,3 +355,217 @@ def share_methods(ida: IDAResult, motion: Motion, model: pin.Model, plates: dict
                   excluded: Sequence[tuple[float, float]] = ()) -> dict[str, SharingResult]:
     """:func:`share_trial` for each method, on the same motion, plates, phases and exclusions."""
     return {m: share_trial(ida, motion, model, plates, phases, method=m, excluded=excluded) for m in methods}
+
+
+# --- support clamp: a derived foot wrench presses on the floor inside its foot --------------
+
+#: Foot breadth as a fraction of the body height H: 0.055 H (Drillis & Contini 1966, in Winter
+#: 2009, Fig. 4.1; the thesis's subject, Table 3.2: 0.091 m at 1.82 m, i.e. 0.050 H).
+FOOT_BREADTH_PER_HEIGHT = 0.055
+
+#: Sharing methods whose foot wrenches are derived from G̃ alone, never measured: those
+#: :func:`gaitlib.kinetics.pipeline.run_ida` clamps to the feet's support (``support_clamp``).
+DERIVED_METHODS = ("sta", "sta_as_printed")
+
+#: Vertical force (N) from which a foot's centre of pressure is taken as defined; the 20 N
+#: contact threshold of the plate events (:func:`gaitlib.motion.events.plate_contacts`).
+MIN_LOAD_N = 20.0
+
+
+@dataclass(frozen=True)
+class FootSupport:
+    """Where one foot can press on the floor, frame by frame: its heel–toe segment widened
+    by a half-width.
+
+    On the floor plane ``z = floor_z_m`` (lab frame, m), the segment runs from the ground
+    projection of the heel marker towards that of the toe (forefoot) marker, for
+    ``max(|heel → toe|, length_m)``; the support is every point of the plane within
+    ``half_width_m`` of that segment (a stadium: a rectangle ±``half_width_m`` across the
+    segment with half-discs beyond its two ends). It moves with the two markers.
+
+    Attributes
+    ----------
+    heel_m, toe_m : ndarray, shape (n, 3)
+        Heel and toe marker trajectories, m (finite: fill marker gaps first).
+    half_width_m : float
+        Half the support's width, m.
+    length_m : float
+        Least length of the segment from the heel marker, m (0: up to the toe marker).
+    floor_z_m : float
+        Height of the floor plane, m (0: the lab floor of
+        :attr:`gaitlib.kinetics.inverse_dynamics.IDAResult.ground_point_m`).
+    """
+
+    heel_m: np.ndarray
+    toe_m: np.ndarray
+    half_width_m: float
+    length_m: float = 0.0
+    floor_z_m: float = 0.0
+
+    def select(self, idx) -> FootSupport:
+        """The support at the frames ``idx``."""
+        return replace(self, heel_m=self.heel_m[idx], toe_m=self.toe_m[idx])
+
+    def interpolated(self, t_from_s: np.ndarray, t_to_s: np.ndarray) -> FootSupport:
+        """The support at other times ``t_to_s`` (m,), the markers interpolated linearly
+        from the times ``t_from_s`` (n,) of this one (held at the ends)."""
+        def interp(x: np.ndarray) -> np.ndarray:
+            return np.column_stack([np.interp(t_to_s, t_from_s, x[:, k]) for k in range(3)])
+
+        return replace(self, heel_m=interp(self.heel_m), toe_m=interp(self.toe_m))
+
+    def axes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(heel_xy (n, 2), u (n, 2), reach (n,))``: the heel's ground projection, the unit
+        heel → toe direction on the floor and the segment's length, m. A toe vertically above
+        the heel (no direction) gives ``u = +X``."""
+        heel = self.heel_m[:, :2]
+        d = self.toe_m[:, :2] - heel
+        dist = np.linalg.norm(d, axis=1)
+        u = np.where(dist[:, None] > 0, d / np.where(dist > 0, dist, 1.0)[:, None], [1.0, 0.0])
+        return heel, u, np.maximum(dist, float(self.length_m))
+
+    def centre_m(self) -> np.ndarray:
+        """Midpoint of the segment on the floor plane, (n, 3)."""
+        heel, u, reach = self.axes()
+        xy = heel + 0.5 * reach[:, None] * u
+        return np.column_stack([xy, np.full(len(xy), float(self.floor_z_m))])
+
+    def nearest(self, points_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The point of the support nearest to each of ``points_xy`` (n, 2) on the floor
+        (itself when inside) and whether it was inside (boundary included), ``((n, 2), (n,))``."""
+        heel, u, reach = self.axes()
+        p = np.asarray(points_xy, dtype=float)
+        a = np.clip(np.einsum("ni,ni->n", p - heel, u), 0.0, reach)
+        on_segment = heel + a[:, None] * u
+        d = p - on_segment
+        dist = np.linalg.norm(d, axis=1)
+        w = float(self.half_width_m)
+        inside = dist <= w
+        scale = np.where(inside, 1.0, w / np.where(dist > 0, dist, 1.0))
+        return on_segment + d * scale[:, None], inside
+
+
+def foot_support(heel_m: np.ndarray, toe_m: np.ndarray, height_m: float, *, floor_z_m: float = 0.0) -> FootSupport:
+    """The support of a foot of a subject of height ``height_m`` (m): its heel–toe segment
+    widened by half the foot breadth, :data:`FOOT_BREADTH_PER_HEIGHT` · H / 2 (Drillis &
+    Contini 1966; Winter 2009, Fig. 4.1); for a 1.735 m subject ±0.048 m, which also reaches
+    0.048 m beyond the toe marker (HBM2's MT2 and Plug-in-Gait's TOE sit on the second
+    metatarsal head: the support ends under the proximal toes, short of the toe tips) and
+    behind the heel marker.
+
+    Parameters
+    ----------
+    heel_m, toe_m : ndarray, shape (n, 3)
+        The protocol's heel and toe markers of the foot (``ResolvedProtocol.feet``), m.
+    height_m : float
+        Body height, m.
+    floor_z_m : float
+        Floor height, m.
+    """
+    h = float(height_m)
+    if not np.isfinite(h) or h <= 0:
+        raise ValueError(f"foot_support: body height must be a positive number of metres, not {height_m!r}")
+    return FootSupport(np.asarray(heel_m, dtype=float), np.asarray(toe_m, dtype=float),
+                       half_width_m=0.5 * FOOT_BREADTH_PER_HEIGHT * h, floor_z_m=floor_z_m)
+
+
+def clamp_cop(foot: Wrench, support: FootSupport, *, min_load_N: float = MIN_LOAD_N) -> tuple[Wrench, np.ndarray]:
+    """Keep a foot's centre of pressure (COP) inside its support area.
+
+    The COP on the floor plane z₀ = ``support.floor_z_m``, from the wrench (F, M_S) about a
+    point S of that plane (the midpoint of the support's segment):
+
+    ``c = S + (−M_S,y / F_z, M_S,x / F_z, 0)``,  free moment ``τ = M_S,z − ((c − S) × F)_z``,
+
+    so that the foot's wrench is F acting at c plus the vertical couple τ (about c the
+    horizontal moment vanishes). Where ``F_z > 0`` and c lies inside the support, the frame is
+    returned unchanged, bit for bit. Elsewhere c is moved to the nearest point c′ of the support
+    and the wrench becomes F at c′ plus the same τ:
+
+    ``M′_S = (c′ − S) × F + τ e_z``,  i.e.  ``M′ − M = (c′ − c) × F`` about any point.
+
+    The force is unchanged; the moment about the ankle changes by that couple (and so does
+    every joint moment of the leg above it), so a sharing whose feet added up to G̃ leaves the
+    residual moment ``Σ (c − c′) × F`` (:meth:`SharingResult.residual`), which the pelvis root
+    then carries. Below ``min_load_N`` the COP runs off to infinity as F_z → 0 (and does not
+    exist for F_z ≤ 0), and so would τ; there, if the true COP is outside, c is taken with
+    ``F_z`` replaced by ``min_load_N`` (a point between S and the true COP, or, for F_z ≤ 0,
+    where the horizontal moment would vanish under that load), τ about that c. The result is
+    again F at a point of the support plus a vertical couple, whose horizontal moment about the
+    support vanishes with F. Frames with a zero wrench (a foot in the air) or NaN are left as
+    they are.
+
+    Parameters
+    ----------
+    foot : Wrench
+        The foot's wrench over n frames, force (n, 3) N, moment (n, 3) N·m about any point.
+    support : FootSupport
+        The foot's support at the same n frames.
+    min_load_N : float
+        Vertical force from which the COP is taken as defined, N.
+
+    Returns
+    -------
+    wrench : Wrench
+        About the moment point of ``foot``; its force array is ``foot``'s.
+    clamped : ndarray, shape (n,), bool
+        Frames whose COP was moved (including loads below ``min_load_N`` whose COP was outside
+        and frames with ``F_z ≤ 0`` carrying a moment).
+    """
+    F = np.asarray(foot.force_N, dtype=float)
+    n = len(F)
+    point = np.broadcast_to(foot.point_m, (n, 3))
+    S = support.centre_m()
+    at_s = foot.at(S)
+    M = at_s.moment_Nm
+    fz = F[:, 2]
+    finite = (np.isfinite(F).all(axis=1) & np.isfinite(M).all(axis=1)
+              & np.isfinite(S).all(axis=1) & np.isfinite(support.toe_m).all(axis=1))
+    air = (F == 0.0).all(axis=1) & (np.asarray(foot.moment_Nm) == 0.0).all(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cop_true = S[:, :2] + np.column_stack([-M[:, 1], M[:, 0]]) / fz[:, None]
+    _, inside = support.nearest(np.where(np.isfinite(cop_true), cop_true, 0.0))
+    keep = ~finite | air | ((fz > 0.0) & np.isfinite(cop_true).all(axis=1) & inside)
+    clamped = ~keep
+    moment = np.array(foot.moment_Nm, dtype=float, copy=True)
+    if clamped.any():
+        k = np.flatnonzero(clamped)
+        Fk, Mk, Sk = F[k], M[k], S[k]
+        load = np.maximum(fz[k], float(min_load_N))
+        d = np.column_stack([-Mk[:, 1], Mk[:, 0]]) / load[:, None]  # c − S
+        tau = Mk[:, 2] - (d[:, 0] * Fk[:, 1] - d[:, 1] * Fk[:, 0])
+        c_new, _ = support.select(k).nearest(Sk[:, :2] + d)
+        r = np.column_stack([c_new - Sk[:, :2], np.zeros(len(k))])
+        m_s = np.cross(r, Fk)
+        m_s[:, 2] += tau
+        moment[k] = Wrench(Fk, m_s, Sk).at(point[k]).moment_Nm
+    return Wrench(foot.force_N, moment, foot.point_m), clamped
+
+
+def clamp_to_support(result: SharingResult, supports: dict[str, FootSupport], *,
+                     min_load_N: float = MIN_LOAD_N) -> SharingResult:
+    """A sharing with every foot's centre of pressure kept inside its support
+    (:func:`clamp_cop`, all frames: double and single supports).
+
+    Parameters
+    ----------
+    result : SharingResult
+        Typically STA (:data:`DERIVED_METHODS`), whose feet carry G̃-derived wrenches.
+    supports : dict
+        ``{"left": FootSupport, "right": FootSupport}`` at the result's frames.
+    min_load_N : float
+        See :func:`clamp_cop`.
+
+    Returns
+    -------
+    SharingResult
+        Same method, phases and skips; moved feet, and ``cop_clamped[side]`` (n,) bool.
+        The feet add up to G̃ up to :meth:`SharingResult.residual`.
+    """
+    missing = sorted(set(result.feet) - set(supports))
+    if missing:
+        raise KeyError(f"clamp_to_support: no foot support for the {' and '.join(missing)} foot")
+    feet, flags = {}, {}
+    for side, w in result.feet.items():
+        feet[side], flags[side] = clamp_cop(w, supports[side], min_load_N=min_load_N)
+    return replace(result, feet=feet, cop_clamped=flags)
