@@ -59,3 +59,23 @@ def test_hbm2_clean_recovery_recomputed(committed, trial, tmp_path):
     rec = run_ida(load_trial(syn.path), protocol="hbm2", filter="none", model="measured", methods=("cfp",))
     worst = max(v["max_rel"] for v in recovery_errors(syn, rec.torques["cfp"]).values())
     assert worst == pytest.approx(committed["synthetic_recovery"]["hbm2"]["clean_max_rel_err"], rel=1e-6)
+
+
+def test_sta_support_clamp_numbers_reproduced(committed, walk_ida):
+    """The chapter's STA with and without the support clamp: the largest sagittal moments per
+    kg, the clamped frames and the residual root moment; clamped, every peak is within 2.5 N·m/kg."""
+    from gaitlib.kinetics.pipeline import add_sharing
+    from gaitlib.studies.pig import our_sagittal
+
+    walk, res = walk_ida
+    mass = walk.subject.mass_kg
+    runs = {"thesis_sta": add_sharing(replace(res, support=None), "sta"), "clamped": res}
+    for name, r in runs.items():
+        for (joint, side), v in our_sagittal(res.model, r.torques["sta"]).items():
+            assert committed["sta_sagittal_peak_Nm_per_kg"][name][f"{joint}_{side}"] == pytest.approx(
+                rounded(float(np.nanmax(np.abs(v)) / mass)), rel=1e-8)
+    assert max(committed["sta_sagittal_peak_Nm_per_kg"]["clamped"].values()) <= 2.5
+    sta = res.sharing["sta"]
+    assert committed["sta_cop_clamped_frames"] == {s: int(f.sum()) for s, f in sta.cop_clamped.items()}
+    resid = np.linalg.norm(sta.residual(res.ground_total()).moment_Nm, axis=1)
+    assert committed["sta_clamp_residual_moment_max_Nm"] == pytest.approx(rounded(float(np.nanmax(resid))), rel=1e-8)
