@@ -21,6 +21,8 @@ z → splines → (q, v, a)    :func:`~gaitlib.motion.coordinates.smooth_motion`
 RNEA (G̃)                   :func:`~gaitlib.kinetics.inverse_dynamics.inverse_dynamics`
 measured foot wrenches     :func:`~gaitlib.kinetics.plates.measured_feet`
 sharing                    :func:`~gaitlib.kinetics.plate_driven.share_all` (plates, CFP, CFP1, STA)
+STA's COPs in the feet     :func:`~gaitlib.kinetics.sharing.supports_for_methods`,
+                           :func:`~gaitlib.kinetics.sharing.clamp_methods` (``support_clamp``; not in the thesis)
 joint torques              :func:`~gaitlib.kinetics.inverse_dynamics.torques_per_method`
 =========================  ==================================================================
 
@@ -58,7 +60,13 @@ from gaitlib.kinetics.plates import (
     shared_plate_contacts,
 )
 from gaitlib.kinetics.plate_driven import DynamicResidual, dynamic_residual, plate_weight_kg, share_all
-from gaitlib.kinetics.sharing import SharingResult, share_trial
+from gaitlib.kinetics.sharing import (
+    FootSupport,
+    SharingResult,
+    clamp_methods,
+    share_trial,
+    supports_for_methods,
+)
 from gaitlib.kinetics.wrench import Wrench
 from gaitlib.motion.consistency import ConsistencyResult, solve_consistency
 from gaitlib.motion.coordinates import Motion, smooth_motion, state_from_independent
@@ -95,6 +103,9 @@ class TrialIDA:
     plate_of_side: dict[str, int] | None = None
     protocol: ResolvedProtocol | None = None
     plate_assignment: dict[str, tuple[tuple[int, np.ndarray | None], ...]] | None = None
+    #: The feet's support areas at ``motion.t_s`` when the STA feet were clamped to them
+    #: (``run_ida(support_clamp=True)``), else None.
+    support: dict[str, FootSupport] | None = None
 
     @property
     def model(self) -> pin.Model:
@@ -150,6 +161,7 @@ def run_ida(
     ssa: dict | None = None,
     spline_rmse_tolerance: float = 1e-5,
     plate_lag_s: float = 0.0,
+    support_clamp: bool = True,
 ) -> TrialIDA:
     """Run the Chapter 4 chain on a trial of any shipped (or given) protocol.
 
@@ -194,6 +206,13 @@ def run_ida(
     plate_lag_s : float
         Read each plate sample this much later than the kinematics (s; see
         :func:`plate_lag_scan`, about +0.01 s on the treadmill trial). Default 0: as recorded.
+    support_clamp : bool
+        Keep the centre of pressure of each foot of the STA methods (:data:`DERIVED_METHODS`,
+        whose foot wrenches are derived from G̃, in double and single support) inside the
+        foot's support area (:func:`~gaitlib.kinetics.sharing.foot_supports`, :func:`~gaitlib.kinetics.sharing.clamp_to_support`);
+        the moved feet no longer add up to G̃ exactly (:meth:`SharingResult.residual`, the root
+        entries of the torques). Default True; the thesis's STA (Eq. 4.12–4.13) has no such
+        clamp: ``False`` reproduces it. CFP and CFP1 are never clamped.
     """
     has_plates = check_plates_for(trial, methods)                       # kinetics: plate methods need plates
     require_events(trial)                                                 # motion: events stored or detected
@@ -217,18 +236,22 @@ def run_ida(
     feet = measured_feet(trial, assignment, motion.t_s, plate_lag_s=plate_lag_s, excluded=excluded)  # kinetics
     sharing = share_all(trial, ida, motion, subject.model, feet.wrenches, phases, methods=methods,
                         feet=resolved.feet, excluded=feet.excluded, plate_lag_s=plate_lag_s)  # plates/CFP/STA
+    support = supports_for_methods(trial, resolved, motion.t_s, methods, height_m=height_m) if support_clamp else None
+    sharing = clamp_methods(sharing, support)                             # kinetics: STA's COPs in the feet
     torques = torques_per_method(subject.model, motion, sharing, ida,
                                  unmeasured=cons.undetermined_frames)     # kinetics: joint torques
     return TrialIDA(trial=trial, targets=targets, subject=subject, consistency=cons, z_spline=spline,
                     motion=motion, ida=ida, plates=feet.wrenches, phases=phases, excluded=feet.excluded,
                     sharing=sharing, torques=torques, plate_of_side=feet.plate_of_side, protocol=resolved,
-                    plate_assignment=assignment)
+                    plate_assignment=assignment, support=support)
 
 
 def add_sharing(res: TrialIDA, method: str) -> TrialIDA:
     """``res`` with one more sharing method (and its joint torques), e.g. ``"sta_as_printed"``,
-    computed on the same motion, plates, phases and exclusions as :func:`run_ida`."""
+    computed on the same motion, plates, phases and exclusions as :func:`run_ida` (and clamped
+    to the feet's support as it was, ``res.support``)."""
     sh = share_trial(res.ida, res.motion, res.model, res.plates or {}, res.phases, method=method, excluded=res.excluded)
+    sh = clamp_methods({method: sh}, res.support)[method]
     return replace(res, sharing={**res.sharing, method: sh},
                    torques={**res.torques, method: joint_torques(res.model, res.motion, sh.feet,
                                                                  motion_torques=res.ida.tau_tilde)})
@@ -249,7 +272,8 @@ class ResampledIDA:
 def resample_ida(res: TrialIDA, t_s: np.ndarray, *, methods: tuple[str, ...] | None = None) -> ResampledIDA:
     """Re-evaluate the chain at arbitrary times ``t_s`` (e.g. a 1 ms grid for forward
     dynamics): (q, v, a) from the splines of z, G̃ by RNEA, plates interpolated from the
-    analog samples (1000 Hz here), and the same sharing and joint torques as :func:`run_ida`.
+    analog samples (1000 Hz here), and the same sharing (with the same support clamp, the
+    feet's markers interpolated) and joint torques as :func:`run_ida`.
     """
     t_s = np.asarray(t_s, dtype=float)
     methods = tuple(res.sharing) if methods is None else methods
@@ -266,6 +290,8 @@ def resample_ida(res: TrialIDA, t_s: np.ndarray, *, methods: tuple[str, ...] | N
         plates = foot_plate_wrenches(res.trial, res.plate_assignment, t_s, marker_rate=False)
     sharing = {m: share_trial(ida, motion, res.model, plates or {}, res.phases, method=m, excluded=res.excluded)
                for m in methods}
+    support = None if res.support is None else {s: sup.interpolated(res.motion.t_s, t_s) for s, sup in res.support.items()}
+    sharing = clamp_methods(sharing, support)
     torques = {m: joint_torques(res.model, motion, sh.feet, motion_torques=ida.tau_tilde) for m, sh in sharing.items()}
     return ResampledIDA(motion=motion, ida=ida, plates=plates, sharing=sharing, torques=torques)
 

@@ -53,6 +53,8 @@ from gaitlib.motion.coordinates import Motion
 from gaitlib.motion.events import Phase
 
 __all__ = [
+    "CONTACT_THRESHOLD_MIN_N",
+    "NOISE_SIGMAS",
     "DynamicResidual",
     "SOURCES",
     "FootOnPlates",
