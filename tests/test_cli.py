@@ -123,6 +123,38 @@ def test_cli_butterworth_filter_changes_little(tmp_path, fullbody_file):
     assert 0 < np.sqrt(np.mean((ka - kb) ** 2)) < 0.2 * np.ptp(ka)
 
 
+
+def test_cli_filter_auto_reports_the_residual_analysis_cutoffs(tmp_path, trial_file, trial, trial_ida, capsys):
+    """`--filter auto` on the treadmill trial: one cut-off per marker coordinate (26 markers ×
+    3) in summary.json, min ≤ median ≤ max inside the cut-offs tried (0.5–47.5 Hz at 100 Hz),
+    each the one `marker_cutoffs` chooses on the raw markers; the same cut-offs are in the
+    chain's targets; the moments differ from the SSA run's by little against their range."""
+    from gaitlib.kinetics.pipeline import run_ida
+    from gaitlib.motion.markers import marker_cutoffs
+
+    out = tmp_path / "auto"
+    assert main(["ida", str(trial_file), "--out", str(out), "--filter", "auto", "--sharing", "cfp"]) == 0
+    assert "marker filter auto (residual analysis)" in capsys.readouterr().err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["filter"] == "auto"
+    cut = summary["filter_cutoffs_hz"]
+    assert cut["n"] == 78 and len(cut["per_marker"]) == 26
+    assert 0.5 <= cut["min"] <= cut["median"] <= cut["max"] <= 47.5
+    values = np.array(list(cut["per_marker"].values()))
+    assert cut["median"] == pytest.approx(np.median(values), rel=1e-6)
+    raw = {lab: trial.marker(lab) for lab in cut["per_marker"]}
+    ref = marker_cutoffs(raw, rate_hz=trial.marker_rate_hz)
+    np.testing.assert_allclose(values, np.array([ref[k] for k in cut["per_marker"]]), rtol=1e-6)
+    res = run_ida(trial, filter="auto", methods=("sta",))
+    np.testing.assert_allclose(np.array([res.targets.filter_cutoffs_hz[k] for k in cut["per_marker"]]), values,
+                               rtol=1e-6)
+    ours = np.genfromtxt(out / "joint_moments.csv", delimiter=",", names=True)["knee_r_moment_y"]
+    iv = trial_ida.model.joints[trial_ida.model.getJointId("knee_r")].idx_v
+    thesis = trial_ida.torques["cfp"][:, iv + 1]
+    ok = np.isfinite(ours) & np.isfinite(thesis)
+    assert ok.sum() > 800
+    assert 0 < np.sqrt(np.mean((ours[ok] - thesis[ok]) ** 2)) < 0.1 * np.ptp(thesis[ok])
+
 # --- an --out the user cannot write (issue #13) -----------------------------------------
 
 REPO = Path(__file__).resolve().parents[1]

@@ -124,3 +124,91 @@ def test_ssa_by_lag_covariance_equals_ssa_by_svd():
         np.testing.assert_allclose(res.eigenvalues, eig, rtol=0, atol=1e-10 * eig.max())
         np.testing.assert_allclose(res.kept_fraction, eig[:, :opts["n_components"]].sum(axis=1) / eig.sum(axis=1),
                                    rtol=1e-12)
+
+
+# --- Winter's residual analysis (2009, Section 3.4.4.3) -----------------------------------
+
+
+def _noise_residual(cutoffs_hz, rate_hz, sigma, order=4):
+    """Residual RMS that white noise of RMS ``sigma`` leaves at each cut-off of the zero-lag
+    Butterworth, from the filter's defining gain alone: ``filtfilt`` applies
+    ``|H|² = 1 / (1 + (tan(πf/fs) / tan(πf_c/fs))^(2·order))`` (bilinear transform with
+    pre-warping), so ``R² = σ² · mean over (0, Nyquist) of (1 − |H|²)²``."""
+    f = np.linspace(0.0, 0.5 * rate_hz, 20001)[:-1]
+    out = []
+    for fc in cutoffs_hz:
+        ratio = np.tan(np.pi * f / rate_hz) / np.tan(np.pi * fc / rate_hz)
+        gain = 1.0 / (1.0 + ratio ** (2 * order))
+        out.append(sigma * np.sqrt(np.mean((1.0 - gain) ** 2)))
+    return np.array(out)
+
+
+def test_residual_of_white_noise_is_the_filters_own():
+    """Noise alone (σ = 1 mm, 200 s at 100 Hz, seeded): the residual curve is the one the
+    Butterworth gain predicts, and its noise line meets 0 Hz where the predicted curve's does
+    (≈ 1.13 σ: the curve is concave, so Winter's intercept overestimates σ a little)."""
+    rng = np.random.default_rng(3)
+    sigma = 1e-3
+    x = rng.normal(0.0, sigma, (20000, 2))
+    ra = signal.residual_analysis(x, 100.0)
+    predicted = _noise_residual(ra.cutoffs_hz, 100.0, sigma)
+    ok = (ra.cutoffs_hz >= 2.0) & (ra.cutoffs_hz <= 45.0)  # above: a few Hz of noise, few degrees of freedom
+    np.testing.assert_allclose(ra.residual[ok], np.column_stack([predicted[ok]] * 2), rtol=0.03)
+    tail = (ra.cutoffs_hz >= 20.0) & (ra.cutoffs_hz <= 45.0)
+    assert ra.tail_hz == (20.0, 45.0)
+    slope, icpt = np.polyfit(ra.cutoffs_hz[tail], predicted[tail], 1)
+    np.testing.assert_allclose(ra.noise_intercept, icpt, rtol=0.02)
+    np.testing.assert_allclose(ra.noise_slope, slope, rtol=0.03)
+    assert 1.10 * sigma < icpt < 1.16 * sigma
+
+
+@pytest.mark.parametrize("f_max_hz", [4.0, 6.0, 10.0])
+def test_residual_analysis_cuts_just_above_the_signals_band(f_max_hz):
+    """Sines from 1 Hz up to ``f_max_hz`` (the highest with 3 to 30 times the noise's
+    amplitude, the lower ones larger) + white noise σ = 1 mm, 3 s at 100 Hz, 5 seeds per case:
+    the chosen cut-off lies in [f_max, 1.7 f_max] (measured 1.05–1.65 f_max: higher the larger
+    the top sine, as the residual must come down to ≈ 1.13 σ), and the noise intercept within
+    1.0–1.3 σ."""
+    sigma = 1e-3
+    t = np.arange(300) / 100.0
+    freqs = np.linspace(1.0, f_max_hz, 4)
+    for ratio in (3.0, 10.0, 30.0):
+        for seed in range(5):
+            rng = np.random.default_rng(seed)
+            x = sum(ratio * sigma * f_max_hz / f * np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi))
+                    for f in freqs) + rng.normal(0.0, sigma, t.size)
+            ra = signal.residual_analysis(x, 100.0)
+            assert f_max_hz <= ra.cutoff_hz <= 1.7 * f_max_hz, (ratio, seed, ra.cutoff_hz)
+            assert 1.0 * sigma < ra.noise_intercept < 1.3 * sigma
+
+
+def test_residual_analysis_on_markers_with_a_gap():
+    """Marker-shaped input (n, 2, 3): one cut-off per coordinate; a coordinate with a NaN gap
+    is analysed on its runs and gets about the same cut-off as without the gap; filtering with
+    the chosen cut-offs is ``lowpass`` column by column, gaps kept."""
+    rng = np.random.default_rng(5)
+    t = np.arange(600) / 100.0
+    clean = (0.05 * np.sin(2 * np.pi * 1.0 * t) + 0.01 * np.sin(2 * np.pi * 5.0 * t))[:, None, None] * np.ones((1, 2, 3))
+    x = clean + rng.normal(0.0, 1e-3, clean.shape)
+    ra = signal.residual_analysis(x, 100.0)
+    assert ra.cutoff_hz.shape == (2, 3) and ra.residual.shape == (95, 2, 3)
+    assert ((ra.cutoff_hz > 5.0) & (ra.cutoff_hz < 8.0)).all(), ra.cutoff_hz
+    gappy = x.copy()
+    gappy[290:300, 1, 2] = np.nan
+    rg = signal.residual_analysis(gappy, 100.0)
+    assert abs(rg.cutoff_hz[1, 2] - ra.cutoff_hz[1, 2]) < 0.5
+    np.testing.assert_array_equal(rg.cutoff_hz[0], ra.cutoff_hz[0])
+    y = signal.butterworth_filter_columns(gappy, rg.cutoff_hz, 100.0)
+    np.testing.assert_allclose(y[:, 0, 1], signal.lowpass(x[:, 0, 1], rg.cutoff_hz[0, 1], 100.0), atol=1e-14)
+    np.testing.assert_allclose(y[300:, 1, 2], signal.lowpass(x[300:, 1, 2], rg.cutoff_hz[1, 2], 100.0), atol=1e-14)
+    assert np.isnan(y[290:300, 1, 2]).all()
+    keep = signal.butterworth_filter_columns(x, np.full((2, 3), np.nan), 100.0)
+    np.testing.assert_array_equal(keep, x)
+
+
+def test_residual_analysis_rejects_bad_cutoffs():
+    x = np.zeros(200)
+    with pytest.raises(ValueError, match="Nyquist"):
+        signal.residual_analysis(x, 100.0, cutoffs_hz=np.array([1.0, 2.0, 60.0]))
+    with pytest.raises(ValueError, match="noise band"):
+        signal.residual_analysis(x, 100.0, cutoffs_hz=np.array([1.0, 2.0, 3.0]))

@@ -1,5 +1,5 @@
 """The ``gaitlib ida`` command: ``gaitlib ida TRIAL.c3d --out DIR [--markerset auto|NAME] [--bsp SRC]
-[--filter ssa|butterworth:HZ|none] [--frame distal|lab] [--sharing cfp|cfp1|sta] [--mass KG
+[--filter ssa|butterworth:HZ|auto|none] [--frame distal|lab] [--sharing cfp|cfp1|sta] [--mass KG
 --height M] [--force] [--no-plates]``.
 
 Runs the inverse-dynamics chain of :mod:`gaitlib.kinetics.pipeline` on a C3D of any shipped marker
@@ -13,7 +13,9 @@ writes to ``DIR``:
   body also ``cervical``, ``atlanto``, ``shoulder_r``, ``elbow_r``, ``wrist_r`` (… ``_l``);
 * ``foot_wrenches.csv``: per-foot force (N) and moment about the ankle (N·m), lab frame;
 * ``summary.json``: subject, model, the total-wrench RMSE table and, with plates, the
-  sharing RMSE table.
+  sharing RMSE table; with ``--filter auto``, ``filter_cutoffs_hz``: the Butterworth
+  cut-offs Winter's residual analysis chose per marker coordinate (min, median, max over all
+  coordinates and each marker's x, y, z; :func:`gaitlib.motion.markers.marker_cutoffs`).
 
 Exit status 0 on success, 2 with a one-line message on bad input (any
 :class:`gaitlib.core.errors.GaitlibError` or an OS error on the input or ``--out``). ``--out`` is
@@ -115,6 +117,19 @@ def _check_out(out: Path, *, force: bool) -> Path:
     if not os.access(parent, os.W_OK | os.X_OK):
         raise OutputError(f"--out {out}: cannot create it, {parent} is not writable")
     return out
+
+
+def _cutoff_summary(cutoffs: dict[str, np.ndarray]) -> dict:
+    """``filter_cutoffs_hz`` of ``summary.json``: min, median and max (Hz) over every marker
+    coordinate that was filtered, their number, and each marker's (x, y, z) cut-offs."""
+    values = np.concatenate([np.asarray(c, float).ravel() for c in cutoffs.values()]) if cutoffs else np.zeros(0)
+    ok = values[np.isfinite(values)]
+    stats = {k: (float(f(ok)) if len(ok) else None) for k, f in (("min", np.min), ("median", np.median),
+                                                                  ("max", np.max))}
+    return {**stats, "n": int(len(ok)), "method": "residual analysis (Winter 2009, 3.4.4.3), 4th-order zero-lag "
+            "Butterworth per marker coordinate",
+            "per_marker": {k: [float(x) if np.isfinite(x) else None for x in np.asarray(c, float)]
+                           for k, c in cutoffs.items()}}
 
 
 def _positive_option(name: str, value: float | None) -> float | None:
@@ -220,6 +235,12 @@ def run_ida_command(args: argparse.Namespace) -> int:
         "undetermined_frames": int(held.sum()),
         "residual_root_wrench_max": float(np.nanmax(np.abs(tau[:, :6]))) if np.isfinite(tau).any() else None,
     }
+    cutoffs = res.targets.filter_cutoffs_hz
+    if cutoffs is not None:
+        summary["filter_cutoffs_hz"] = _cutoff_summary(cutoffs)
+        c = summary["filter_cutoffs_hz"]
+        print(f"marker filter auto (residual analysis): Butterworth cut-offs {c['min']:.1f}–{c['max']:.1f} Hz, "
+              f"median {c['median']:.1f} Hz over {c['n']} marker coordinates", file=sys.stderr)
     if res.plates is not None:
         summary["total_wrench_rmse"] = total_wrench_table(res)
         if sharing in res.sharing and len(res.sharing[sharing].shared):
@@ -261,7 +282,10 @@ def add_parser(sub) -> None:
                    help="body-segment parameters: de_leva (regression on the subject's mass and measured lengths), "
                         "vaughan (leg regressions on thesis Table 3.2 measurements, see --param), "
                         "thesis_table_3_4 (as printed, 74.0 kg), or a TOML file")
-    p.add_argument("--filter", default="ssa", help="marker filter: ssa (thesis), butterworth:HZ, or none")
+    p.add_argument("--filter", default="ssa",
+                   help="marker filter: ssa (thesis), butterworth:HZ (4th-order zero-lag low-pass at HZ), auto (the "
+                        "same low-pass, its cut-off chosen per marker coordinate by Winter's residual analysis; the "
+                        "cut-offs go to summary.json as filter_cutoffs_hz), or none")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="subject parameter of the protocol in SI units (e.g. knee_width_r=0.105, or thesis "
                         "Table 3.2 measurements A5=0.49 for --bsp vaughan), overriding the C3D PROCESSING group")

@@ -1,6 +1,13 @@
 """From marker trajectories to the targets of the consistency solve: the marker filter (SSA,
-Butterworth or none; thesis Section 4.3.1) and the protocol's joint-centre and axis rules
-evaluated on the filtered markers (:func:`joint_targets`)."""
+Butterworth at a given cut-off or at the cut-offs Winter's residual analysis chooses per marker
+coordinate, or none; thesis Section 4.3.1) and the protocol's joint-centre and axis rules
+evaluated on the filtered markers (:func:`joint_targets`).
+
+References
+----------
+Winter DA (2009). Biomechanics and Motor Control of Human Movement, 4th ed., Section 3.4.4.3.
+Wiley.
+"""
 
 from __future__ import annotations
 
@@ -11,26 +18,42 @@ import numpy as np
 from gaitlib.body.anthropometry import trial_geometry
 from gaitlib.core.errors import ParameterError
 from gaitlib.io.trial import Trial
-from gaitlib.motion.signal import THESIS_SSA, butterworth_filter_runs, ssa_filter_runs
+from gaitlib.motion.signal import (
+    THESIS_SSA,
+    butterworth_filter_columns,
+    butterworth_filter_runs,
+    residual_analysis,
+    ssa_filter_runs,
+)
 from gaitlib.protocols.joint_centres import JointCentres, joint_centres
 from gaitlib.protocols.protocol import Protocol, ResolvedProtocol, resolve_protocol
 from gaitlib.protocols.targets import Targets
 
 __all__ = [
+    "FILTERS",
     "parse_filter",
     "filter_markers",
+    "marker_cutoffs",
     "joint_targets",
 ]
 
 
-FILTERS = ("ssa", "butterworth:HZ", "none")
+#: The marker filters :func:`parse_filter` accepts.
+FILTERS = ("ssa", "butterworth:HZ", "auto", "none")
 
 
 def parse_filter(spec: str | None) -> tuple[str, float | None]:
     """``"ssa"`` (thesis, default), ``"butterworth:HZ"`` (4th-order zero-lag low-pass at HZ),
-    ``"none"`` → (kind, cut-off in Hz or None)."""
+    ``"auto"`` (the same low-pass, its cut-off chosen per marker coordinate by Winter's
+    residual analysis: :func:`marker_cutoffs`), ``"none"`` → (kind, cut-off in Hz or None).
+
+    Raises
+    ------
+    ParameterError
+        An unknown filter, or a Butterworth cut-off that is not a positive number.
+    """
     spec = "ssa" if spec is None else str(spec).strip().lower()
-    if spec in ("ssa", "none"):
+    if spec in ("ssa", "none", "auto"):
         return spec, None
     if spec.startswith("butterworth:"):
         try:
@@ -43,15 +66,50 @@ def parse_filter(spec: str | None) -> tuple[str, float | None]:
     raise ParameterError(f"unknown filter {spec!r}; use one of {', '.join(FILTERS)}")
 
 
+def marker_cutoffs(markers: Mapping[str, np.ndarray], *, rate_hz: float) -> dict[str, np.ndarray]:
+    """Cut-off of the 4th-order zero-lag Butterworth low-pass for each coordinate of each
+    marker, by Winter's residual analysis (:func:`gaitlib.motion.signal.residual_analysis`
+    with its defaults: cut-offs 1–95 % of Nyquist tried, noise line fitted over 40–90 %).
+
+    Parameters
+    ----------
+    markers : mapping
+        Name → trajectory (n_frames, 3) in m, lab axes; NaN gaps allowed.
+    rate_hz : float
+        Marker rate (Hz).
+
+    Returns
+    -------
+    dict
+        Name → cut-offs (3,) in Hz for x, y, z (NaN for a coordinate without a run long
+        enough to filter: it is then left raw).
+    """
+    if not markers:
+        return {}
+    stacked = np.stack(list(markers.values()), axis=1)
+    chosen = residual_analysis(stacked, rate_hz).cutoff_hz  # (n_markers, 3)
+    return {k: chosen[i] for i, k in enumerate(markers)}
+
+
 def filter_markers(markers: Mapping[str, np.ndarray], *, filter: str | None, rate_hz: float,
-                   ssa: Mapping[str, int] | None = None) -> dict[str, np.ndarray]:
-    """Filter marker trajectories (n, 3) with the chosen filter, each contiguous run of
-    valid frames on its own (gaps stay NaN; runs too short to filter are kept raw)."""
+                   ssa: Mapping[str, int] | None = None,
+                   cutoffs_hz: Mapping[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+    """Filter marker trajectories (n, 3) with the chosen filter (:func:`parse_filter`), each
+    contiguous run of valid frames on its own (gaps stay NaN; runs too short to filter are
+    kept raw).
+
+    With ``filter="auto"`` each coordinate is low-passed at its own cut-off: ``cutoffs_hz``
+    (name → (3,) Hz, as :func:`marker_cutoffs` returns) or, without it, the ones
+    :func:`marker_cutoffs` chooses.
+    """
     kind, hz = parse_filter(filter)
     if kind == "none" or not markers:
         return dict(markers)
     stacked = np.stack(list(markers.values()), axis=1)
-    if kind == "ssa":
+    if kind == "auto":
+        cut = marker_cutoffs(markers, rate_hz=rate_hz) if cutoffs_hz is None else cutoffs_hz
+        filt = butterworth_filter_columns(stacked, np.stack([np.asarray(cut[k], float) for k in markers]), rate_hz)
+    elif kind == "ssa":
         opts = dict(THESIS_SSA) if ssa is None else dict(ssa)
         filt = ssa_filter_runs(stacked, **opts) if opts else stacked
     else:
@@ -77,8 +135,10 @@ def joint_targets(
     trial : Trial
     protocol : str, Protocol or ResolvedProtocol, optional
         Default: detected from the trial's labels (:func:`gaitlib.protocols.protocol.detect_protocol`).
-    filter : {"ssa", "butterworth:HZ", "none"}
-        Marker filter (thesis: SSA, window 10, 2 components, 3 passes; see ``ssa``).
+    filter : {"ssa", "butterworth:HZ", "auto", "none"}
+        Marker filter (thesis: SSA, window 10, 2 components, 3 passes; see ``ssa``); with
+        ``"auto"`` the cut-offs chosen per marker coordinate (:func:`marker_cutoffs`) are kept
+        in the targets' ``filter_cutoffs_hz``, keyed by the file's marker labels.
     lumbar_dz_m : float, optional
         HBM2 only (``trial_template`` builder): height of the lumbar joint J1 above the
         hip-centre midpoint along the pelvis w axis; default the de Leva lower-trunk length
@@ -95,7 +155,10 @@ def joint_targets(
     resolved = protocol if isinstance(protocol, ResolvedProtocol) else resolve_protocol(trial, protocol)
     ms = resolved.markerset
     markers = {mid: trial.marker(lab) for mid, lab in resolved.label_of.items()}
-    markers = filter_markers(markers, filter=filter, rate_hz=trial.marker_rate_hz, ssa=ssa)
+    cutoffs = None
+    if parse_filter(filter)[0] == "auto":
+        cutoffs = marker_cutoffs(markers, rate_hz=trial.marker_rate_hz)
+    markers = filter_markers(markers, filter=filter, rate_hz=trial.marker_rate_hz, ssa=ssa, cutoffs_hz=cutoffs)
     height = trial.subject.require_height() if height_m is None else float(height_m)
     if resolved.protocol.builder == "trial_template":
         if lumbar_dz_m is None:
@@ -114,4 +177,5 @@ def joint_targets(
     points = {t.source: jc.joint(t.source) if t.source in ms.joints else jc.values[t.source]
               for t in spec if t.kind == "point"}
     axes = {t.source: jc.axes(t.source) for t in spec if t.kind == "axes"}
-    return Targets(trial.time_s, points, axes), jc
+    reported = None if cutoffs is None else {resolved.label_of[mid]: c for mid, c in cutoffs.items()}
+    return Targets(trial.time_s, points, axes, filter_cutoffs_hz=reported), jc

@@ -4,6 +4,9 @@
   Section 4.3.1; Alonso et al. 2005): thesis defaults window L = 10, r = 2 components,
   3 passes.
 * :func:`lowpass` — 4th-order zero-lag Butterworth, what most gait labs use instead (6 Hz).
+* :func:`residual_analysis` — Winter's residual analysis (2009, Section 3.4.4.3): the
+  cut-off of that Butterworth chosen per series from the residual between the raw and the
+  filtered signal; :func:`butterworth_filter_columns` applies one cut-off per series.
 * :func:`fit_spline` — smoothing B-spline of a coordinate history with analytic derivatives,
   evaluable at any rate (thesis Section 4.3.2 uses MATLAB ``spaps``, a Reinsch smoothing
   spline with a residual tolerance; we use SciPy's FITPACK smoothing spline with the same
@@ -16,6 +19,8 @@ References
 Alonso FJ, Del Castillo JM, Pintado P (2005). Application of singular spectrum analysis to the
 smoothing of raw kinematic signals. J Biomech 38:1085–1092.
 Reinsch CH (1967). Smoothing by spline functions. Numer Math 10:177–183.
+Winter DA (2009). Biomechanics and Motor Control of Human Movement, 4th ed. Wiley; Section
+3.4.4.3, residual analysis.
 """
 
 from __future__ import annotations
@@ -31,11 +36,14 @@ from gaitlib.core.parallel import available_cores
 
 __all__ = [
     "THESIS_SSA",
+    "ResidualAnalysis",
     "SSAResult",
     "SplineTrajectory",
     "central_second_difference",
     "fit_spline",
     "lowpass",
+    "butterworth_filter_columns",
+    "residual_analysis",
     "ssa_filter",
     "ssa_pass",
 ]
@@ -91,6 +99,171 @@ def butterworth_filter_runs(x: np.ndarray, cutoff_hz: float, rate_hz: float, *, 
     """:func:`lowpass` on data with gaps, run by run (runs shorter than 28 samples, the
     ``filtfilt`` padding of a 4th-order filter, are kept raw)."""
     return _per_column_runs(x, lambda y: lowpass(y, cutoff_hz, rate_hz, order=order), 3 * (2 * order + 1) + 1)
+
+
+def _min_run(order: int) -> int:
+    """Shortest run :func:`lowpass` filters: the ``filtfilt`` padding of an ``order`` filter + 1."""
+    return 3 * (2 * order + 1) + 1
+
+
+def butterworth_filter_columns(x: np.ndarray, cutoffs_hz: np.ndarray, rate_hz: float, *,
+                               order: int = 4) -> np.ndarray:
+    """:func:`butterworth_filter_runs` with one cut-off per series.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n_frames, ...)
+        Series along axis 0; NaN gaps allowed (each finite run filtered on its own).
+    cutoffs_hz : ndarray, shape x.shape[1:]
+        Cut-off of each series (Hz), e.g. :attr:`ResidualAnalysis.cutoff_hz`; a NaN cut-off
+        leaves its series as it is.
+    rate_hz : float
+        Sampling rate (Hz).
+
+    Returns
+    -------
+    ndarray, same shape as ``x``
+    """
+    x = np.asarray(x, dtype=float)
+    flat = x.reshape(len(x), -1)
+    fc = np.broadcast_to(np.asarray(cutoffs_hz, dtype=float), x.shape[1:]).reshape(-1)
+    out = flat.copy()
+    for j in range(flat.shape[1]):
+        if np.isfinite(fc[j]):
+            out[:, j] = butterworth_filter_runs(flat[:, j:j + 1], float(fc[j]), rate_hz, order=order)[:, 0]
+    return out.reshape(x.shape)
+
+
+@dataclass(frozen=True)
+class ResidualAnalysis:
+    """Output of :func:`residual_analysis` (Winter 2009, Section 3.4.4.3).
+
+    Attributes
+    ----------
+    cutoffs_hz : ndarray, shape (n_cutoffs,)
+        The cut-offs tried (Hz), increasing.
+    residual : ndarray, shape (n_cutoffs, ...)
+        RMS difference between the raw and the filtered series at each cut-off (units of the
+        series), over the samples that were filtered.
+    noise_intercept : ndarray, shape (...)
+        ``a``: the straight line fitted to the residual over ``tail_hz`` (where only noise is
+        left above the cut-off), extrapolated to 0 Hz — Winter's estimate of the noise.
+    noise_slope : ndarray, shape (...)
+        Slope of that line (units per Hz).
+    cutoff_hz : ndarray, shape (...)
+        The chosen cut-off: where the residual curve comes down to ``a`` (linear interpolation
+        between the cut-offs tried); NaN for a series too short or too gappy to filter.
+    tail_hz : tuple of float
+        The band of cut-offs the noise line was fitted on (Hz).
+    """
+
+    cutoffs_hz: np.ndarray
+    residual: np.ndarray
+    noise_intercept: np.ndarray
+    noise_slope: np.ndarray
+    cutoff_hz: np.ndarray
+    tail_hz: tuple[float, float]
+
+
+def residual_analysis(x: np.ndarray, rate_hz: float, *, cutoffs_hz: np.ndarray | None = None,
+                      tail_hz: tuple[float, float] | None = None, order: int = 4) -> ResidualAnalysis:
+    """Choose the cut-off of the zero-lag Butterworth :func:`lowpass` of each series by
+    Winter's residual analysis (Winter 2009, Section 3.4.4.3; the book numbers no equation).
+
+    For each cut-off ``f_c`` tried, the residual is ``R(f_c) = sqrt(mean_i (x_i − x̂_i(f_c))²)``,
+    ``x̂`` the series filtered at ``f_c``. Above the signal's band only noise is removed, and
+    for white noise ``R`` falls almost linearly to 0 at the Nyquist frequency; the straight
+    line fitted to ``R`` over that noise-only band (``tail_hz``) meets the ordinate at ``a``,
+    the estimate of the noise's RMS. The chosen cut-off is where the residual curve comes down
+    to ``a`` (Winter's horizontal line from ``a`` to the curve): there the signal distortion
+    left in the residual is about as large as the noise passed — the compromise of the method.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n_frames, ...)
+        Series along axis 0 (e.g. markers ``(n_frames, n_markers, 3)``); NaN gaps allowed:
+        each finite run of a series is filtered on its own, runs shorter than the filter's
+        padding (28 samples for order 4) are left out of the residual.
+    rate_hz : float
+        Sampling rate (Hz).
+    cutoffs_hz : ndarray, shape (n_cutoffs,), optional
+        Cut-offs to try, increasing, in (0, Nyquist); default 1 % to 95 % of the Nyquist
+        frequency in steps of 1 % (0.5–47.5 Hz at 100 Hz).
+    tail_hz : (float, float), optional
+        Band of cut-offs where the residual is taken to be noise only; default 40–90 % of the
+        Nyquist frequency (20–45 Hz at 100 Hz, above the content of walking kinematics).
+    order : int
+        Order of the designed Butterworth filter (4, as :func:`lowpass`).
+
+    Returns
+    -------
+    ResidualAnalysis
+
+    Raises
+    ------
+    ValueError
+        Cut-offs outside (0, Nyquist), not increasing, or fewer than two of them in ``tail_hz``.
+
+    References
+    ----------
+    Winter DA (2009). Biomechanics and Motor Control of Human Movement, 4th ed., Section
+    3.4.4.3 (Fig. 3.13). Wiley.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> t = np.arange(1000) / 100.0
+    >>> x = np.sin(2 * np.pi * 1.0 * t) + 0.2 * np.sin(2 * np.pi * 5.0 * t) + rng.normal(0, 0.01, t.size)
+    >>> bool(5.0 < residual_analysis(x, 100.0).cutoff_hz < 7.5)
+    True
+    """
+    x = np.asarray(x, dtype=float)
+    nyq = 0.5 * float(rate_hz)
+    grid = np.arange(1, 96) * nyq / 100.0 if cutoffs_hz is None else np.asarray(cutoffs_hz, dtype=float)
+    if grid.ndim != 1 or len(grid) < 3 or np.any(np.diff(grid) <= 0) or grid[0] <= 0 or grid[-1] >= nyq:
+        raise ValueError(f"residual_analysis: cutoffs_hz must increase within (0, Nyquist = {nyq:g} Hz), "
+                         "at least three of them")
+    lo, hi = (0.4 * nyq, 0.9 * nyq) if tail_hz is None else (float(tail_hz[0]), float(tail_hz[1]))
+    tail = (grid >= lo) & (grid <= hi)
+    if tail.sum() < 2:
+        raise ValueError(f"residual_analysis: fewer than two cut-offs tried in the noise band {lo:g}–{hi:g} Hz")
+    flat = x.reshape(len(x), -1)
+    n_series = flat.shape[1]
+    min_len = _min_run(order)
+    whole = np.isfinite(flat).all(axis=0) & (len(flat) >= min_len)
+    runs = {j: [(a, b) for a, b in _valid_runs(flat[:, j:j + 1]) if b - a >= min_len]
+            for j in np.flatnonzero(~whole)}
+    n_used = np.where(whole, len(flat), 0).astype(float)
+    for j, rr in runs.items():
+        n_used[j] = sum(b - a for a, b in rr)
+    sq = np.zeros((len(grid), n_series))
+    for k, fc in enumerate(grid):
+        b, a = butter(order, fc / nyq)
+        if whole.any():
+            sq[k, whole] = ((filtfilt(b, a, flat[:, whole], axis=0) - flat[:, whole]) ** 2).sum(axis=0)
+        for j, rr in runs.items():
+            sq[k, j] = sum(((filtfilt(b, a, flat[a_:b_, j]) - flat[a_:b_, j]) ** 2).sum() for a_, b_ in rr)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        res = np.sqrt(sq / n_used)  # (n_cutoffs, n_series); NaN where nothing could be filtered
+    slope = np.full(n_series, np.nan)
+    icpt = np.full(n_series, np.nan)
+    chosen = np.full(n_series, np.nan)
+    for j in np.flatnonzero(n_used > 0):
+        r = res[:, j]
+        slope[j], icpt[j] = np.polyfit(grid[tail], r[tail], 1)
+        below = np.flatnonzero(r <= icpt[j])
+        if not len(below):  # the curve never comes down to the noise line: keep the signal band
+            chosen[j] = lo
+        elif below[0] == 0:
+            chosen[j] = grid[0]
+        else:
+            k = below[0]
+            r0, r1 = r[k - 1], r[k]
+            chosen[j] = grid[k - 1] + (r0 - icpt[j]) / (r0 - r1) * (grid[k] - grid[k - 1])
+    shape = x.shape[1:]
+    return ResidualAnalysis(cutoffs_hz=grid, residual=res.reshape(len(grid), *shape),
+                            noise_intercept=icpt.reshape(shape), noise_slope=slope.reshape(shape),
+                            cutoff_hz=chosen.reshape(shape), tail_hz=(lo, hi))
 
 
 def central_second_difference(x: np.ndarray, dt_s: float) -> np.ndarray:

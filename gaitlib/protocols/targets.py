@@ -37,15 +37,20 @@ TRIAL_TARGETS: tuple[Target, ...] = tuple(sorted(
 @dataclass(frozen=True)
 class Targets:
     """Marker-derived targets over time: joint centres ``(n, 3)`` and axes ``(n, 3, 3)``
-    (columns u, v, w), keyed by marker-set id."""
+    (columns u, v, w), keyed by marker-set id.
+
+    ``filter_cutoffs_hz``: when the markers were low-passed at cut-offs chosen per marker
+    coordinate (the ``"auto"`` filter of :func:`gaitlib.motion.markers.joint_targets`), marker
+    label → the cut-offs (3,) in Hz of its x, y, z; None otherwise."""
 
     time_s: np.ndarray
     points: dict[str, np.ndarray]
     axes: dict[str, np.ndarray]
+    filter_cutoffs_hz: dict[str, np.ndarray] | None = None
 
     def select(self, idx) -> Targets:
         return Targets(self.time_s[idx], {k: v[idx] for k, v in self.points.items()},
-                       {k: v[idx] for k, v in self.axes.items()})
+                       {k: v[idx] for k, v in self.axes.items()}, filter_cutoffs_hz=self.filter_cutoffs_hz)
 
 
 def raw_segment_lengths(targets: Targets) -> dict[str, np.ndarray]:
