@@ -117,3 +117,95 @@ def test_thesis37_runs_with_thesis_options_and_lab_axes(tmp_path, fullbody_trial
     m_distal = np.array([distal[f"knee_r_moment_{a}"][k] for a in "xyz"])
     m_lab = np.array([lab[f"knee_r_moment_{a}"][k] for a in "xyz"])
     np.testing.assert_allclose(m_lab, data.oMi[jid].rotation @ m_distal, rtol=1e-6, atol=1e-6)
+
+
+# --- what real trials carry (issue 22): noise, fast motion, plate noise and offset, overground plates ---
+
+
+@pytest.fixture(scope="module")
+def hbm2_template(trial):
+    return _template(trial, "hbm2")
+
+
+def test_timing_contacts_are_strike_to_off_of_each_foot():
+    tm = GaitTiming(t0_s=0.04)
+    c = tm.contacts(1.3)
+    np.testing.assert_allclose(c["right"], [(0.04, 0.71)])
+    np.testing.assert_allclose(c["left"], [(0.59, 1.26)])
+
+
+def test_fast_motion_content_ends_at_the_asked_frequency(tmp_path, hbm2_template):
+    """``max_frequency_hz=12``: what it adds to the independent coordinates is on the angles only
+    (the root's path is the same to round-off), and its angular accelerations lie below 12 Hz
+    (harmonics of 1/1.1 s up to 11.8 Hz): < 0.01 % of their power above 14 Hz, ≥ 10 % of it in
+    9–13 Hz for every angle (measured 10–49 %)."""
+    from gaitlib.motion.coordinates import independent_coordinates
+    from gaitlib.motion.signal import central_second_difference
+
+    kw = dict(mass_kg=55.3, height_m=1.72, duration_s=1.3, timing=GaitTiming(t0_s=0.04), seed=2)
+    a = make_synthetic_trial(tmp_path / "a.c3d", "hbm2", hbm2_template, **kw)
+    b = make_synthetic_trial(tmp_path / "b.c3d", "hbm2", hbm2_template, max_frequency_hz=12.0, **kw)
+    d = independent_coordinates(b.model, b.motion.q) - independent_coordinates(a.model, a.motion.q)
+    assert np.abs(d[:, :3]).max() < 1e-12 and np.abs(d[:, 3:]).max() > 0.02
+    acc = central_second_difference(d[:, 3:], 0.01)[2:-2]
+    power = np.abs(np.fft.rfft(acc * np.hanning(len(acc))[:, None], axis=0)) ** 2
+    f = np.fft.rfftfreq(len(acc), 0.01)
+    share = power / power.sum(axis=0)
+    assert share[f > 14].sum(axis=0).max() < 1e-4
+    assert share[(f >= 9) & (f <= 13)].sum(axis=0).min() > 0.1
+
+
+def test_realistic_trial_carries_noise_offset_and_feet_off_the_plates(tmp_path, hbm2_template):
+    """`make_realistic_trial` (1.3 s, seeded): each plate reads its foot's true wrench during
+    that foot's one contact on it, + the 5 N vertical offset and white noise of σ 2 N / 0.5 N·m;
+    outside it only offset and noise, although at the trial's ends the other contacts of the
+    feet carry the body on the floor; the markers differ from the noise-free trial's by white
+    noise of σ 1 mm, and the plate noise (its own stream) changes no marker."""
+    from gaitlib.studies.synthetic import REALISTIC, make_realistic_trial
+
+    kw = dict(mass_kg=55.3, height_m=1.72, seed=1)
+    syn = make_realistic_trial(tmp_path / "r.c3d", "hbm2", hbm2_template, **kw)
+    np.testing.assert_allclose([syn.plate_windows_s["right"], syn.plate_windows_s["left"]], [(0.04, 0.71), (0.59, 1.26)])
+    trial = load_trial(syn.path)
+    assert trial.n_frames == 130 and len(trial.plates) == 2
+    t_an, t = trial.analog_time_s, syn.motion.t_s
+    frames = np.arange(0, len(t_an), 10)
+    for plate, side in zip(trial.plates, ("left", "right")):  # plate 1 under the left foot, as the lanes
+        a, b = syn.plate_windows_s[side]
+        off = (t_an < a - 0.01) | (t_an > b + 0.01)
+        assert plate.force_N[off, 2].mean() == pytest.approx(REALISTIC["plate_offset_N"], abs=0.3)
+        np.testing.assert_allclose(plate.force_N[off].std(axis=0), REALISTIC["plate_noise_N"], rtol=0.1)
+        np.testing.assert_allclose(plate.moment_Nm[off].std(axis=0), REALISTIC["plate_noise_Nm"], rtol=0.1)
+        on = (t >= a) & (t <= b)
+        d = plate.force_N[frames][on] - syn.feet[side].force_N[on] - [0.0, 0.0, REALISTIC["plate_offset_N"]]
+        assert np.abs(d.mean(axis=0)).max() < 0.5 and np.abs(d.std(axis=0) / 2.0 - 1).max() < 0.25
+        assert np.abs(syn.feet[side].force_N[~on & (t > 0.02) & (t < 1.28), 2]).max() > 300  # the body on the floor
+    clean = make_realistic_trial(tmp_path / "c.c3d", "hbm2", hbm2_template, noise_m=0.0, **kw)
+    quiet = make_realistic_trial(tmp_path / "q.c3d", "hbm2", hbm2_template, plate_noise_N=0.0, plate_noise_Nm=0.0, **kw)
+    noise = np.stack([trial.marker(lab) - load_trial(clean.path).marker(lab) for lab in syn.marker_labels])
+    assert noise.std() == pytest.approx(1e-3, rel=0.05) and abs(noise.mean()) < 1e-4
+    for lab in syn.marker_labels:
+        np.testing.assert_array_equal(load_trial(quiet.path).marker(lab), trial.marker(lab))
+    np.testing.assert_array_equal(clean.torques_Nm, syn.torques_Nm)  # the truth does not depend on the noise
+
+
+def test_realistic_trial_truth_is_stored_and_the_chain_recovers_it(tmp_path, hbm2_template):
+    """The known answer round-trips through ``save_truth``/``load_truth``; `run_ida` (SSA, CFP)
+    puts one foot on each plate and, where the plates see every loaded foot (0.16–1.14 s),
+    recovers the joint moments within 6 N·m RMSE over all joints (measured 2.6 N·m; seeds 0–4
+    2.6–4.9 N·m). Frames where a loaded foot stands on the floor are not scored here: the
+    plates do not see the whole load there (benchmarks/filter_choice.py scores both)."""
+    from gaitlib.kinetics.pipeline import run_ida
+    from gaitlib.studies.synthetic import load_truth, make_realistic_trial
+
+    syn = make_realistic_trial(tmp_path / "r.c3d", "hbm2", hbm2_template, mass_kg=55.3, height_m=1.72, seed=0,
+                               origin_depth_m=ORIGIN_DEPTH_M)
+    truth = load_truth(syn.save_truth())
+    assert truth["mass_kg"] == 55.3 and set(truth["moments"]) == set(syn.joint_moments())
+    np.testing.assert_array_equal(truth["moments"]["knee_r"], syn.joint_moment("knee_r"))
+    res = run_ida(load_trial(syn.path), methods=("cfp",))
+    assert res.plate_of_side == {"left": 0, "right": 1} and not res.excluded
+    t = syn.motion.t_s
+    seen = (t > 0.16) & (t < 1.14)
+    err = res.torques["cfp"][seen, 6:] - syn.torques_Nm[seen, 6:]
+    assert np.isfinite(err).all() and np.sqrt(np.mean(err**2)) < 6.0
