@@ -22,3 +22,33 @@ def test_data_chapter_numbers_reproduced(trial):
         summ = rounded(events.timing_error_summary(events.compare_events(detector(trial), trial.events)))
         for stat in ("mean", "max", "bias", "n_missed"):
             assert res["event_timing_error_ms"][key][stat] == pytest.approx(summ[stat], abs=1e-6)
+
+
+def test_filter_benchmark_numbers_reproduced(tmp_path, trial):
+    """results/benchmarks_filters.json (benchmarks/filter_choice.py): the first seed's hbm2
+    trial, SSA and ``auto``, each stored method's all-joint RMSE over the frames but the 5 at
+    each end, recomputed here from the truth; the stored best filter is the lowest median."""
+    import numpy as np
+
+    from gaitlib.io.trial import load_trial
+    from gaitlib.kinetics.pipeline import run_ida
+    from gaitlib.protocols.protocol import load_protocol
+    from gaitlib.studies.synthetic import make_realistic_trial
+
+    res = read_results("benchmarks_filters")
+    cfg, pr = res["config"], res["protocols"]["hbm2"]
+    r = load_protocol("hbm2").resolve(trial.labels)
+    tmpl = {lab: trial.marker(lab)[100] for lab in r.label_of.values()}
+    syn = make_realistic_trial(tmp_path / "s.c3d", "hbm2", tmpl, mass_kg=pr["mass_kg"], height_m=1.72, seed=0,
+                               origin_depth_m=cfg["origin_depth_m"])
+    synthetic = load_trial(syn.path)
+    k = cfg["trim_frames"]
+    for filt in ("ssa", "auto"):
+        ida = run_ida(synthetic, filter=filt, methods=tuple(cfg["methods"]))
+        for m in cfg["methods"]:
+            err = ida.torques[m][k:-k, 6:] - syn.torques_Nm[k:-k, 6:]
+            rmse = float(np.sqrt(np.nanmean(err**2)))
+            assert pr["errors"][filt][m]["per_seed_all_joints_rmse_Nm"][0] == pytest.approx(rmse, rel=1e-6)
+    for m in cfg["methods"]:
+        med = {f: pr["errors"][f][m]["all_frames"]["all"]["rmse_Nm"]["median"] for f in cfg["filters"]}
+        assert pr["best_filter"][f"{m}/all_frames/all"] == min(med, key=med.get)
