@@ -149,3 +149,24 @@ def test_mass_check_weighs_on_whole_strides_or_single_supports(trial):
     heavy = replace(trial, subject=replace(trial.subject, mass_kg=77.5))
     with pytest.raises(PlausibilityError, match="whole strides"):
         run_ida(heavy, methods=("plates",))
+
+
+def test_plate_lowpass_attenuates_above_its_cut_off_and_refuses_beyond_nyquist(trial):
+    """A 50 Hz ripple added to the treadmill plates is removed by a 10 Hz low-pass (4th-order
+    zero-lag Butterworth: gain (10/50)^8 ≈ 3e-6) while the gait content below 10 Hz stays
+    within a few N; a cut-off above the analog Nyquist frequency is refused."""
+    from gaitlib.core.errors import ParameterError
+    from gaitlib.kinetics.plates import lowpass_plates
+
+    t = trial.analog_time_s
+    ripple = 30.0 * np.sin(2 * np.pi * 50.0 * t)
+    rippled = replace(trial, plates=tuple(replace(p, force_N=p.force_N + ripple[:, None]) for p in trial.plates))
+    clean10 = lowpass_plates(trial, 10.0)
+    out = lowpass_plates(rippled, 10.0)
+    inner = slice(200, -200)
+    for a, b in zip(out.plates, clean10.plates):
+        assert np.abs(a.force_N[inner] - b.force_N[inner]).max() < 0.1
+    assert np.median(np.abs(clean10.plates[0].force_N[inner, 2] - trial.plates[0].force_N[inner, 2])) < 5.0
+    with pytest.raises(ParameterError, match="Nyquist"):
+        lowpass_plates(trial, 600.0)
+    assert lowpass_plates(trial, None) is trial

@@ -235,7 +235,8 @@ def run_ida_command(args: argparse.Namespace) -> int:
         weighed = plate_weight_kg(trial, resolved.feet, phases, excluded=shared_plate_contacts(trial))
     check_subject(trial, mass_kg=mass, height_m=height, plate_weight=weighed)
     res = run_ida(trial, protocol=resolved.protocol, bsp=args.bsp, filter=args.filter, model=args.model,
-                  params=params or None, methods=(sharing,), mass_kg=mass, height_m=height)
+                  params=params or None, methods=(sharing,), mass_kg=mass, height_m=height,
+                  plate_filter_hz=_positive_option("plate-filter", args.plate_filter))
     model, tau, t = res.model, res.torques[sharing], res.motion.t_s
     cols = _moment_columns(res, tau, args.frame)
     feet = {}
@@ -340,6 +341,9 @@ def add_parser(sub) -> None:
     p.add_argument("--force", action="store_true", help="overwrite outputs already in --out")
     p.add_argument("--no-plates", action="store_true",
                    help="ignore the force plates (STA sharing from kinematics alone)")
+    p.add_argument("--plate-filter", type=float, default=None, metavar="HZ",
+                   help="low-pass the plate channels at HZ (4th-order zero-lag Butterworth) before use; default: as "
+                        "recorded (e.g. the markers' cut-off, to avoid impact artefacts)")
     p.set_defaults(run=run)
 
 

@@ -56,6 +56,7 @@ from gaitlib.kinetics.plates import (
     assign_plates,
     check_plates_for,
     foot_plate_wrenches,
+    lowpass_plates,
     measured_feet,
     shared_plate_contacts,
 )
@@ -161,6 +162,7 @@ def run_ida(
     ssa: dict | None = None,
     spline_rmse_tolerance: float = 1e-5,
     plate_lag_s: float = 0.0,
+    plate_filter_hz: float | None = None,
     support_clamp: bool = True,
 ) -> TrialIDA:
     """Run the Chapter 4 chain on a trial of any shipped (or given) protocol.
@@ -206,6 +208,10 @@ def run_ida(
     plate_lag_s : float
         Read each plate sample this much later than the kinematics (s; see
         :func:`plate_lag_scan`, about +0.01 s on the treadmill trial). Default 0: as recorded.
+    plate_filter_hz : float, optional
+        Low-pass the plates' channels at this cut-off (Hz) before anything reads them
+        (:func:`~gaitlib.kinetics.plates.lowpass_plates`; e.g. the markers' cut-off). Default:
+        as recorded.
     support_clamp : bool
         Keep the centre of pressure of each foot of the STA methods (:data:`DERIVED_METHODS`,
         whose foot wrenches are derived from G̃, in double and single support) inside the
@@ -214,6 +220,7 @@ def run_ida(
         entries of the torques). Default True; the thesis's STA (Eq. 4.12–4.13) has no such
         clamp: ``False`` reproduces it. CFP and CFP1 are never clamped.
     """
+    trial = lowpass_plates(trial, plate_filter_hz)                        # kinetics: optional plate low-pass
     has_plates = check_plates_for(trial, methods)                       # kinetics: plate methods need plates
     require_events(trial)                                                 # motion: events stored or detected
     resolved = resolve_protocol(trial, protocol)                          # protocols: labels → protocol

@@ -8,16 +8,18 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from gaitlib.core.errors import GaitlibError, PlateAssignmentError
+from gaitlib.core.errors import GaitlibError, ParameterError, PlateAssignmentError
 from gaitlib.io.forceplates import ForcePlate
 from gaitlib.io.trial import Trial
 from gaitlib.kinetics.wrench import Wrench
 from gaitlib.motion import events as gevents
+from gaitlib.motion.signal import butterworth_filter_runs
 
 __all__ = [
     "MeasuredFeet",
     "assign_plates",
     "check_plates_for",
+    "lowpass_plates",
     "measured_feet",
     "shared_plate_contacts",
     "plate_wrench",
@@ -175,3 +177,29 @@ def measured_feet(trial: Trial, assignment: dict | None, t_s: np.ndarray, *, pla
     if by_side is not None and set(by_side) != set(SIDES):
         by_side = None
     return MeasuredFeet(wrenches, by_side, tuple(excluded))
+
+
+def lowpass_plates(trial: Trial, cutoff_hz: float | None) -> Trial:
+    """The trial with every plate's force and moment channels low-passed (4th-order zero-lag
+    Butterworth at ``cutoff_hz``, each finite run on its own; :func:`gaitlib.motion.signal.butterworth_filter_runs`).
+
+    Filtering the plates at the markers' cut-off avoids the impact artefacts that different
+    cut-offs for kinematics and kinetics put into the joint moments (Kristianslund, Krosshaug
+    and van den Bogert 2012, J Biomech 45:666–671). ``None`` returns the trial unchanged.
+
+    Raises
+    ------
+    ParameterError
+        A cut-off that is not between 0 and the analog Nyquist frequency.
+    """
+    if cutoff_hz is None or not trial.plates:
+        return trial
+    nyquist = 0.5 * trial.analog_rate_hz
+    if not (np.isfinite(cutoff_hz) and 0.0 < cutoff_hz < nyquist):
+        raise ParameterError(f"plate filter {cutoff_hz!r} Hz: must be between 0 and the analog Nyquist "
+                             f"frequency ({nyquist:g} Hz)")
+    plates = []
+    for p in trial.plates:
+        x = butterworth_filter_runs(np.column_stack([p.force_N, p.moment_Nm]), float(cutoff_hz), p.rate_hz)
+        plates.append(replace(p, force_N=x[:, :3], moment_Nm=x[:, 3:]))
+    return replace(trial, plates=tuple(plates))
