@@ -110,3 +110,46 @@ def dask_client():
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
         with distributed.Client(cluster, set_as_default=False) as client:
             yield client
+
+
+def patch_c3d_parameter(path: Path, group: str, name: str, values) -> None:
+    """Overwrite the values of an existing parameter of a C3D file in place (same type and
+    number of values), walking the parameter section as the C3D User Guide lays it out: from
+    the block named by header byte 1, records of [name length (int8, < 0 = locked), id (int8,
+    < 0 = group), name, offset to the next record (int16)] then, for a parameter, [type (int8:
+    -1 char, 1 byte, 2 int16, 4 float32), number of dimensions, dimensions (uint8), data].
+    Used where ezc3d's writer cannot set a parameter (it writes ``ANALOG:OFFSET`` as zeros)."""
+    import struct
+
+    buf = bytearray(Path(path).read_bytes())
+    if buf[512 * (buf[0] - 1) + 3] != 84:
+        raise ValueError(f"{path}: only Intel C3D files are patched")
+    pos = 512 * (buf[0] - 1) + 4
+    groups, params = {}, {}
+    while True:
+        n_chars = abs(struct.unpack_from("<b", buf, pos)[0])
+        gid = struct.unpack_from("<b", buf, pos + 1)[0]
+        if n_chars == 0:
+            break
+        label = buf[pos + 2:pos + 2 + n_chars].decode("ascii").upper()
+        nxt = struct.unpack_from("<h", buf, pos + 2 + n_chars)[0]
+        body = pos + 4 + n_chars
+        if gid < 0:
+            groups[-gid] = label
+        else:
+            params[(gid, label)] = body
+        if nxt == 0:
+            break
+        pos = pos + 2 + n_chars + nxt
+    gid = next(k for k, v in groups.items() if v == group.upper())
+    body = params[(gid, name.upper())]
+    ptype, ndims = struct.unpack_from("<bB", buf, body)
+    dims = buf[body + 2:body + 2 + ndims]
+    count = int(np.prod(list(dims))) if ndims else 1
+    fmt = {1: "b", 2: "h", 4: "f"}[ptype]
+    vals = np.asarray(values).ravel(order="F")
+    if vals.size != count:
+        raise ValueError(f"{group}:{name} holds {count} values, {vals.size} given")
+    struct.pack_into("<" + fmt * count, buf, body + 2 + ndims,
+                     *[float(v) if fmt == "f" else int(v) for v in vals])
+    Path(path).write_bytes(bytes(buf))

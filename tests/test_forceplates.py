@@ -431,6 +431,146 @@ def test_origin_below_surface_on_rotated_treadmill_plate(modified_c3d):
     assert shift[loaded].max() > 0.01
 
 
+# ----------------------------------------------------------------- analog scaling and units (issue 22)
+
+
+def _relative_wrench_error(plates, refs) -> float:
+    """Largest force/moment difference of two plate lists, relative to each quantity's peak."""
+    worst = 0.0
+    for p, q in zip(plates, refs, strict=True):
+        for a, b in ((p.force_N, q.force_N), (p.moment_Nm, q.moment_Nm)):
+            worst = max(worst, float(np.max(np.abs(a - b)) / np.max(np.abs(b))))
+    return worst
+
+
+def _rewrite_plate_channels(src: Path, out: Path, *, ptype: int, units: list[str], to_stored,
+                            scale: np.ndarray, offset: np.ndarray, gen_scale: float, cal=None) -> Path:
+    """A copy of ``src`` whose plate channels hold ``raw = to_stored(channel, plate) / (SCALE ·
+    GEN_SCALE) + OFFSET`` — what an ADC-level writer stores, to be undone by the C3D guide's
+    ``(raw − OFFSET) × SCALE × GEN_SCALE``. ezc3d's writer cannot store OFFSET (it writes zeros)
+    nor raw values under a SCALE ≠ 1, so the data are written with SCALE = GEN_SCALE = 1 and the
+    three parameters patched into the file afterwards."""
+    import ezc3d
+
+    from tests.conftest import patch_c3d_parameter
+
+    c = ezc3d.c3d(str(src))
+    fpg = c["parameters"]["FORCE_PLATFORM"]
+    channel = np.asarray(fpg["CHANNEL"]["value"], int)
+    analogs = c["data"]["analogs"]
+    n_ch = analogs.shape[1]
+    all_units = list(c["parameters"]["ANALOG"]["UNITS"]["value"])
+    for k in range(channel.shape[1]):
+        ch = channel[:6, k] - 1
+        stored = to_stored(analogs[0, ch].T, k)  # (n, 6) in the new units
+        analogs[0, ch] = (stored / (scale[ch] * gen_scale) + offset[ch]).T
+        for i, c_idx in enumerate(ch):
+            all_units[c_idx] = units[i]
+    c["data"]["analogs"] = analogs
+    c["parameters"]["ANALOG"]["UNITS"]["value"] = all_units
+    fpg["TYPE"]["value"] = np.full(channel.shape[1], ptype)
+    if cal is not None:
+        c.add_parameter("FORCE_PLATFORM", "CAL_MATRIX", np.asarray(cal, float))
+    c.write(str(out))
+    patch_c3d_parameter(out, "ANALOG", "SCALE", scale[:n_ch])
+    patch_c3d_parameter(out, "ANALOG", "OFFSET", offset[:n_ch])
+    patch_c3d_parameter(out, "ANALOG", "GEN_SCALE", [gen_scale])
+    return out
+
+
+def _adc_scaling(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """A 12-bit ADC's SCALE (±10 V over 4096 counts, times a per-channel amplifier gain) and
+    signed OFFSETs, one of them negative (where ezc3d's |OFFSET| differs from the guide)."""
+    scale = 20.0 / 4096 * (1.0 + 0.25 * np.arange(n) / n)
+    offset = (2048 - 37 * np.arange(n)).astype(int)
+    offset[1] = -150
+    return scale, offset
+
+
+def test_type4_plates_in_volts_with_scale_offset_and_calibration_matrix(trial_file, tmp_path):
+    """The treadmill trial's two plates rewritten as an ADC stores a type-4 plate: six channels
+    in volts, ``v = CAL⁻¹ · (F, M)`` with an asymmetric calibration matrix (N/V, N·mm/V, 5 %
+    cross-talk), stored as counts with SCALE, GEN_SCALE and signed OFFSETs. Read back through the
+    guide's scaling and CAL_MATRIX, the plate wrenches equal the original file's to 1e-6 of
+    their peak (float32 storage of the counts: ~1e-7)."""
+    rng = np.random.default_rng(22)
+    diag = np.array([500.0, 500.0, 1000.0, 8e4, 8e4, 4e4])  # N/V, N·mm/V
+    cals = []
+    for _ in range(2):
+        cal = np.diag(diag) @ (np.eye(6) + 0.05 * rng.standard_normal((6, 6)))
+        cals.append(cal)
+    scale, offset = _adc_scaling(24)
+    copy = _rewrite_plate_channels(trial_file, tmp_path / "volts_type4.c3d", ptype=4, units=["V"] * 6,
+                                   to_stored=lambda w, k: w @ np.linalg.inv(cals[k]).T,
+                                   scale=scale, offset=offset, gen_scale=0.5, cal=np.stack(cals, axis=2))
+    ref = gio.load_trial(trial_file)
+    got = gio.load_trial(copy)
+    assert [p.c3d_type for p in got.plates] == [4, 4]
+    np.testing.assert_array_equal(got.lab_from_c3d, ref.lab_from_c3d)
+    assert _relative_wrench_error(got.plates, ref.plates) < 1e-6
+    assert _relative_wrench_error(fp.load_plates(copy), fp.load_plates(trial_file)) < 1e-6
+    # the same copy in mV (the channels × 1000, the units say so)
+    copy_mv = _rewrite_plate_channels(trial_file, tmp_path / "millivolts_type4.c3d", ptype=4, units=["mV"] * 6,
+                                      to_stored=lambda w, k: 1e3 * w @ np.linalg.inv(cals[k]).T,
+                                      scale=scale, offset=offset, gen_scale=0.5, cal=np.stack(cals, axis=2))
+    assert _relative_wrench_error(fp.load_plates(copy_mv), fp.load_plates(trial_file)) < 1e-6
+
+
+def test_negative_analog_offset_follows_the_guide_not_ezc3d(trial_file, tmp_path):
+    """OFFSET −150 on channel 2: the guide's (raw − (−150))·SCALE·GEN_SCALE gives the original
+    Fy1; ezc3d 1.7.2, which subtracts |OFFSET|, is off by 2·150·SCALE·GEN_SCALE there."""
+    import ezc3d
+
+    scale, offset = _adc_scaling(24)
+    copy = _rewrite_plate_channels(trial_file, tmp_path / "offset.c3d", ptype=2, units=["N"] * 3 + ["Nmm"] * 3,
+                                   to_stored=lambda w, k: w, scale=scale, offset=offset, gen_scale=0.5)
+    ours = c3d.read_c3d(copy)["data"]["analogs"][0, 1]
+    orig = ezc3d.c3d(str(trial_file))["data"]["analogs"][0, 1]
+    theirs = ezc3d.c3d(str(copy))["data"]["analogs"][0, 1]
+    np.testing.assert_allclose(ours, orig, atol=1e-6 * np.abs(orig).max())
+    np.testing.assert_allclose(theirs - orig, -2 * 150 * scale[1] * 0.5, atol=1e-3)
+
+
+@pytest.mark.parametrize("units, factor", [
+    (["V"] * 6, [1.0] * 6),                                   # scaled to N, N·mm; the unit left at volts
+    (["Newtons"] * 3 + ["N.mm"] * 3, [1.0] * 6),
+    (["N"] * 3 + ["Nm"] * 3, [1.0] * 3 + [1e-3] * 3),
+    (["N"] * 3 + ["N.m"] * 3, [1.0] * 3 + [1e-3] * 3),
+])
+def test_type2_channel_units_and_adc_scaling(trial_file, tmp_path, units, factor):
+    """Type-2 plate channels stored as ADC counts (SCALE, GEN_SCALE, OFFSET) and declared in
+    volts (the scale factors give N and N·mm, as the guide defines a plate channel's SCALE) or
+    in the unit spellings of other writers, the values converted to the declared unit: the
+    same wrenches as the original file."""
+    scale, offset = _adc_scaling(24)
+    copy = _rewrite_plate_channels(trial_file, tmp_path / "units.c3d", ptype=2, units=units,
+                                   to_stored=lambda w, k: w * factor, scale=scale, offset=offset, gen_scale=2.0)
+    assert _relative_wrench_error(fp.load_plates(copy), fp.load_plates(trial_file)) < 1e-6
+
+
+def test_type4_in_volts_without_calibration_matrix_is_refused(trial_file, tmp_path):
+    scale, offset = _adc_scaling(24)
+    copy = _rewrite_plate_channels(trial_file, tmp_path / "nocal.c3d", ptype=4, units=["V"] * 6,
+                                   to_stored=lambda w, k: w, scale=scale, offset=offset, gen_scale=1.0)
+    with pytest.raises(gio_errors.ForcePlateError, match=r"plate 1 is type 4 but FORCE_PLATFORM:CAL_MATRIX is "
+                                                         r"empty: nothing turns its volts into forces"):
+        fp.load_plates(copy)
+    mixed = _rewrite_plate_channels(trial_file, tmp_path / "mixed.c3d", ptype=4, units=["V"] * 3 + ["Nmm"] * 3,
+                                    to_stored=lambda w, k: w, scale=scale, offset=offset, gen_scale=1.0,
+                                    cal=np.stack([np.eye(6)] * 2, axis=2))
+    with pytest.raises(gio_errors.ForcePlateError, match=r"plate 1 \(type 4\) mixes channels in volts"):
+        fp.load_plates(mixed)
+
+
+def test_guide_scaling_reproduces_ezc3d_on_real_files(trial_file):
+    """Where the offsets are ≥ 0 (every real file here) the analogs read from the data section
+    and scaled by the guide's formula equal ezc3d's bit for bit (float C3D: the treadmill)."""
+    import ezc3d
+
+    ours = c3d.read_c3d(trial_file)["data"]["analogs"]
+    np.testing.assert_array_equal(ours, ezc3d.c3d(str(trial_file))["data"]["analogs"])
+
+
 # ----------------------------------------------------------------- faults
 
 

@@ -1,5 +1,17 @@
-"""The C3D file itself: reading it with ezc3d, its parameters, rates and size, and the unit
-tables that convert its values to SI (the only place where mm, N·mm and degrees are known).
+"""The C3D file itself: reading it with ezc3d, its parameters, rates and size, the analog
+samples scaled as the C3D User Guide defines, and the unit tables that convert its values to
+SI (the only place where mm, N·mm, volts and degrees are known).
+
+Analog scaling (C3D User Guide, c3d.org, "Analog data – integer format" and "… floating-point
+format"): every stored analog sample, integer or float, becomes
+
+    real world value = (data value − ANALOG:OFFSET) × ANALOG:SCALE × ANALOG:GEN_SCALE
+
+per channel, with ``OFFSET`` read as an unsigned integer when ``ANALOG:FORMAT`` is
+``UNSIGNED`` (guide, "Notes for programmers – integer analog data"). :func:`read_c3d`
+replaces ezc3d's analogs by these values read from the file's data section
+(:func:`analog_values`): ezc3d 1.7.2 subtracts ``|OFFSET|``, which differs from the guide
+for a negative offset.
 """
 
 from __future__ import annotations
@@ -18,6 +30,8 @@ __all__ = [
     "MOMENT_TO_NM",
     "POWER_TO_W",
     "UNLABELLED_PATTERN",
+    "VOLTAGE_TO_V",
+    "analog_values",
     "param",
     "scalar",
     "numeric_entries",
@@ -32,10 +46,14 @@ __all__ = [
 LENGTH_TO_M = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
 
 
-MOMENT_TO_NM = {"Nmm": 1e-3, "N.mm": 1e-3, "Nm": 1.0, "N.m": 1.0}
+MOMENT_TO_NM = {"Nmm": 1e-3, "N.mm": 1e-3, "N·mm": 1e-3, "Nm": 1.0, "N.m": 1.0, "N·m": 1.0}
 
 
-FORCE_TO_N = {"N": 1.0}
+FORCE_TO_N = {"N": 1.0, "Newton": 1.0, "Newtons": 1.0}
+
+
+#: Analog channels still in volts (force-plate channels before a type-4 ``CAL_MATRIX``).
+VOLTAGE_TO_V = {"V": 1.0, "mV": 1e-3, "uV": 1e-6, "µV": 1e-6}
 
 
 ANGLE_TO_RAD = {"deg": np.pi / 180.0, "rad": 1.0}
@@ -97,6 +115,8 @@ def contiguous_runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 
 def read_c3d(path: Path):
+    """The file read by ezc3d, checked (header key, rates, size), with ``["data"]["analogs"]``
+    replaced by :func:`analog_values` (the C3D guide's scaling)."""
     import ezc3d
 
     if not path.is_file():
@@ -115,7 +135,84 @@ def read_c3d(path: Path):
     if actual < expected:
         raise C3DReadError(f"{path}: truncated: its header promises {expected} bytes, "
                            f"the file has {actual}")
+    analogs = c3d["data"]["analogs"]
+    if analogs.size:
+        c3d["data"]["analogs"] = analog_values(path, head, c3d["parameters"], analogs.shape)
     return c3d
+
+
+def _channel_parameter(params: dict, name: str, n: int, default: float) -> np.ndarray:
+    """``ANALOG:<name>`` for ``n`` channels (continued in ``<name>2``, ``<name>3``… beyond 255
+    channels, as the guide allows); missing entries take ``default``."""
+    values: list[float] = []
+    k = 1
+    while True:
+        v = param(params, "ANALOG", name if k == 1 else f"{name}{k}")
+        if v is None:
+            break
+        values += list(np.asarray(v, dtype=float).ravel())
+        k += 1
+    out = np.full(n, float(default))
+    m = min(n, len(values))
+    out[:m] = values[:m]
+    return out
+
+
+def _dec_float32(raw: np.ndarray) -> np.ndarray:
+    """DEC (VAX F) floats (processor 85) of the C3D data section → IEEE: the two 16-bit words
+    swapped and the exponent lowered by 2 (a factor 4), as ezc3d reads them."""
+    b = raw.view(np.uint8).reshape(-1, 4)
+    out = np.empty_like(b)
+    out[:, 0], out[:, 1], out[:, 2] = b[:, 2], b[:, 3], b[:, 0]
+    out[:, 3] = np.where(b[:, 1] != 0, b[:, 1] - 1, b[:, 1])
+    return out.reshape(-1).view("<f4")
+
+
+def analog_values(path: Path, head: bytes, params: dict, shape: tuple[int, ...]) -> np.ndarray:
+    """The analog channels in real-world units, ``(1, n_channels, n_samples)`` like ezc3d's.
+
+    Read from the data section (header words 2, 3, 9, 10: points, analog values per frame,
+    first data block, samples per frame; integer or float by the sign of the header's scale,
+    Intel, DEC or MIPS by the processor byte) and scaled by the C3D User Guide's
+    ``(data − OFFSET) × SCALE × GEN_SCALE`` (module docstring). ``shape`` is ezc3d's analogs
+    shape, whose frame count (the header's, or ``TRIAL:ACTUAL_*`` on long trials) is kept.
+    """
+    import struct
+
+    processor = head[512 + 3] if len(head) > 515 else 84
+    endian = ">" if processor == 86 else "<"
+    n_points, n_values = struct.unpack(endian + "2H", head[2:6])
+    start_block = struct.unpack(endian + "H", head[16:18])[0]
+    per_frame = struct.unpack(endian + "H", head[18:20])[0]
+    if processor == 85:
+        is_float = (scalar(param(params, "POINT", "SCALE", [-1.0])) or -1.0) < 0
+    else:
+        is_float = struct.unpack(endian + "f", head[12:16])[0] < 0
+    n_channels, n_samples = int(shape[1]), int(shape[2])
+    if per_frame == 0 or n_values != n_channels * per_frame or n_samples % per_frame:
+        raise C3DReadError(f"{path}: the header's {n_values} analog values per frame do not hold "
+                           f"{n_channels} channels × {per_frame} samples per frame")
+    n_frames = n_samples // per_frame
+    frame_len = 4 * n_points + n_values
+    unsigned = str((param(params, "ANALOG", "FORMAT", [""]) or [""])[0]).strip().upper() == "UNSIGNED"
+    if is_float:
+        dtype = np.dtype(endian + "f4") if processor != 85 else np.dtype("<u4")
+    else:
+        dtype = np.dtype(endian + ("u2" if unsigned else "i2"))
+    data = np.fromfile(path, dtype=dtype, count=n_frames * frame_len, offset=(start_block - 1) * 512)
+    if data.size < n_frames * frame_len:
+        raise C3DReadError(f"{path}: truncated data section ({data.size} of {n_frames * frame_len} values)")
+    if is_float and processor == 85:
+        data = _dec_float32(data)
+    block = data.reshape(n_frames, frame_len)[:, 4 * n_points:].astype(float)
+    raw = block.reshape(n_frames, per_frame, n_channels).reshape(n_samples, n_channels).T
+    offset = _channel_parameter(params, "OFFSET", n_channels, 0.0)
+    if unsigned:
+        offset = np.mod(offset, 65536.0)
+    scale = _channel_parameter(params, "SCALE", n_channels, 1.0)
+    gen = scalar(param(params, "ANALOG", "GEN_SCALE", [1.0]))
+    gen = 1.0 if gen is None else gen
+    return ((raw - offset[:, None]) * (scale * gen)[:, None])[None]
 
 
 def check_rates(head: bytes, params: dict, path: Path) -> None:

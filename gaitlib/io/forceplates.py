@@ -39,8 +39,21 @@ followed are those of the C3D User Guide (c3d.org, "FORCE_PLATFORM" parameters, 
   refused.
 * **Type 4**: like type 2 after the calibration matrix: ``[CAL_MATRIX] F_measured =
   F_corrected``, the 6 × 6 matrix stored in column order (``CAL_MATRIX(i, j, plate)`` is row
-  i, column j), applied to the ``ANALOG:SCALE``-scaled channels as ezc3d does. An empty
-  ``CAL_MATRIX`` means the identity (Motion Analysis files).
+  i, column j), applied to the channels once scaled by ``ANALOG:OFFSET``, ``SCALE`` and
+  ``GEN_SCALE`` (:mod:`gaitlib.io.c3d`). Channels in volts (``V``, ``mV``: the normal case,
+  the guide's "unscaled" channels) give, through the matrix, forces in N (rows 1–3, N/V) and
+  moments in N times the file's distance unit (rows 4–6: N·m/V, N·mm/V for a file in mm —
+  C3D User Guide, "FORCE_PLATFORM:CAL_MATRIX"); a type-4 plate in volts without a
+  ``CAL_MATRIX`` is refused. Channels already declared in N and N·mm keep that unit and the
+  matrix corrects their cross-talk; an empty ``CAL_MATRIX`` then means the identity (Motion
+  Analysis files).
+* **Units of the channels** (types 1–3, and type 4 in N / N·mm): the declared
+  ``ANALOG:UNITS`` (``N``, ``Newtons``; ``Nmm``, ``N.mm``, ``Nm``, ``N.m``; compared
+  case-insensitively). A channel declared in volts, or with no unit, holds what the guide's
+  scale factors make of a plate channel: "each analog channel [has] an associated analog
+  scaling factor that translates the stored data values into forces and moments" (C3D User
+  Guide, "The FORCE_PLATFORM group"; "Calculating SCALE values for force plates"): N and N
+  times the file's distance unit (``POINT:UNITS``).
 
 Plate-only files (no markers) have no subject from which to infer the lab frame; their lab
 frame is the plates' own (:func:`plate_only_rotation`).
@@ -69,6 +82,7 @@ from gaitlib.io.c3d import (
     FORCE_TO_N,
     LENGTH_TO_M,
     MOMENT_TO_NM,
+    VOLTAGE_TO_V,
     param,
     read_c3d,
     scalar,
@@ -231,14 +245,29 @@ def _channel_units(units: Sequence[str], channels: np.ndarray) -> list[str]:
     return [units[c].strip() if c < len(units) else "" for c in channels]
 
 
+def _volt_factor(unit: str) -> float | None:
+    """Volts per unit of a channel declared in volts (``V``, ``mV``…), else None."""
+    folded = {k.lower(): v for k, v in VOLTAGE_TO_V.items()}
+    return folded.get(unit.strip().lower())
+
+
+def _scaled_factors(table: dict[str, float], units: Sequence[str], what: str, path: Path | str,
+                    *, plate_unit: float) -> list[float]:
+    """SI factors of plate channels that the scale factors already made forces or moments:
+    the declared unit, or ``plate_unit`` (the guide's N, N·<distance unit>) for a channel
+    declared in volts or without a unit (see the module docstring)."""
+    return [plate_unit if not u or _volt_factor(u) is not None else unit_factor(table, u, what, path)
+            for u in units]
+
+
 def _wrench_type1(raw: np.ndarray, units: list[str], length_factor: float, path: Path | str,
                    k: int) -> tuple[np.ndarray, np.ndarray]:
     """Type 1: Fx Fy Fz COPx COPy Tz → (force, moment about the surface centre), plate axes."""
-    f = raw[:, :3] * [unit_factor(FORCE_TO_N, u or "N", f"plate {k + 1} force", path) for u in units[:3]]
-    cop_factor = [length_factor if not u else unit_factor(LENGTH_TO_M, u, f"plate {k + 1} COP", path)
-                  for u in units[3:5]]
+    f = raw[:, :3] * _scaled_factors(FORCE_TO_N, units[:3], f"plate {k + 1} force", path, plate_unit=1.0)
+    cop_factor = _scaled_factors(LENGTH_TO_M, units[3:5], f"plate {k + 1} COP", path, plate_unit=length_factor)
     d = np.column_stack([raw[:, 3] * cop_factor[0], raw[:, 4] * cop_factor[1], np.zeros(len(raw))])
-    tz = raw[:, 5] * unit_factor(MOMENT_TO_NM, units[5] or "Nmm", f"plate {k + 1} free moment", path)
+    tz = raw[:, 5] * _scaled_factors(MOMENT_TO_NM, units[5:6], f"plate {k + 1} free moment", path,
+                                     plate_unit=length_factor)[0]
     return f, np.cross(d, f) + np.column_stack([np.zeros((len(raw), 2)), tz])
 
 
@@ -258,7 +287,8 @@ def read_c3d_plates(c3d: dict, path: Path | str, *, length_factor: float) -> tup
     Parameters
     ----------
     c3d : ezc3d.c3d
-        The file as read by ezc3d (analogs already scaled by ``ANALOG:SCALE``).
+        The file as read by :func:`gaitlib.io.c3d.read_c3d` (analogs scaled by ``ANALOG:OFFSET``,
+        ``SCALE`` and ``GEN_SCALE`` as the C3D User Guide defines).
     path : Path or str
         Named in error messages.
     length_factor : float
@@ -336,26 +366,37 @@ def read_c3d_plates(c3d: dict, path: Path | str, *, length_factor: float) -> tup
             if cop_poly.size >= 12 * (k + 1) and np.any(cop_poly[12 * k:12 * k + 12]):
                 raise ForcePlateError(f"{path}: plate {k + 1}: FORCE_PLATFORM:FPCOPPOLY (Kistler COP "
                                       "correction) is not supported")
-            f_factor = [unit_factor(FORCE_TO_N, u or "N", f"plate {k + 1} force", path) for u in ch_units]
+            f_factor = _scaled_factors(FORCE_TO_N, ch_units, f"plate {k + 1} force", path, plate_unit=1.0)
             # a, b are distances (> 0); the surface is |az0| above the sensor plane (z points down)
             a_m, b_m, az0_m = np.abs(origin[:, k]) * length_factor * [1.0, 1.0, -1.0]
             force, moment = _wrench_type3(raw * f_factor, a_m, b_m)
             o_local = np.array([0.0, 0.0, az0_m])
         else:
+            volts = [_volt_factor(u) for u in ch_units]
+            in_volts = ptype == 4 and all(v is not None for v in volts)
             if ptype == 4:
-                if cal is None:
+                if any(v is not None for v in volts) and not in_volts:
+                    raise ForcePlateError(f"{path}: plate {k + 1} (type 4) mixes channels in volts and in "
+                                          f"forces or moments (ANALOG:UNITS {', '.join(ch_units)})")
+                if cal is None or (in_volts and not cal.size):
                     raise ForcePlateError(f"{path}: plate {k + 1} is type 4 but FORCE_PLATFORM:CAL_MATRIX "
-                                          "is missing")
+                                          f"is {'missing' if cal is None else 'empty'}"
+                                          f"{': nothing turns its volts into forces' if in_volts else ''}")
                 if cal.size:  # empty = identity (Motion Analysis files)
                     if cal.size < 36 * (k + 1):
                         raise ForcePlateError(f"{path}: plate {k + 1}: FORCE_PLATFORM:CAL_MATRIX has "
                                               f"{cal.size} values, fewer than 36 per plate")
+                    if in_volts:
+                        raw = raw * volts
                     # column order: value 6·j + i (0-based) of a plate's block is row i, column j
                     raw = raw @ cal[36 * k:36 * (k + 1)].reshape(6, 6, order="F").T
-            force = raw[:, :3] * [unit_factor(FORCE_TO_N, u or "N", f"plate {k + 1} force", path)
-                                  for u in ch_units[:3]]
-            moment = raw[:, 3:] * [unit_factor(MOMENT_TO_NM, u or "Nmm", f"plate {k + 1} moment", path)
-                                   for u in ch_units[3:]]
+            if in_volts:  # CAL_MATRIX rows: N/V, and N·(distance unit)/V
+                force, moment = raw[:, :3], raw[:, 3:] * length_factor
+            else:
+                force = raw[:, :3] * _scaled_factors(FORCE_TO_N, ch_units[:3], f"plate {k + 1} force", path,
+                                                     plate_unit=1.0)
+                moment = raw[:, 3:] * _scaled_factors(MOMENT_TO_NM, ch_units[3:], f"plate {k + 1} moment", path,
+                                                      plate_unit=length_factor)
             o_local = o_vec
         plates.append(ForcePlate(
             index=k, corners_m=c_m, origin_m=centre - R @ o_local, rotation=R,
