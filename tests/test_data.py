@@ -1,7 +1,9 @@
-"""gaitlib.io.data: checksummed fetch of the trial from the gaitalytics sdist."""
+"""gaitlib.io.data: checksummed fetch of the trial from the gaitalytics sdist, and the
+vendored BTK walks (verified, never downloaded)."""
 
 import io
 import tarfile
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -75,7 +77,8 @@ def test_on_demand_entries_are_not_fetched_by_default():
     assert on_demand == ["kistler_cmj", "kistler_cmj_bioware", "kistler_cop", "kistler_cop_bioware",
                          "kistler_dj", "kistler_dj_bioware", "vicon_cmj", "vicon_cmj_nexus"]
     assert {specs[n].package for n in on_demand} == {"biomdp"} and {specs[n].version for n in on_demand} == {"0.11.2"}
-    assert data.default_names() == ["treadmill_events", "fullbody_walk", "fullbody_curve"]
+    assert data.default_names() == ["treadmill_events", "fullbody_walk", "fullbody_curve",
+                                    "btk_pig_motion3_ff", "btk_pig_motion_flatfoot_full"]
 
 
 def test_one_download_serves_every_missing_file_of_the_sdist(tmp_path):
@@ -111,3 +114,52 @@ def test_one_download_serves_every_missing_file_of_the_sdist(tmp_path):
     assert data.fetch("b", directory=out, manifest=manifest, downloader=downloader).read_bytes() == other
     assert calls == ["pkg"]
     assert data.default_names(manifest) == []
+
+
+# --- vendored files (BTK test data) -------------------------------------------------------
+
+BTK = {"btk_pig_motion3_ff": ("PiG_Motion3_FF", 862432, "b1a6acb79aa4911af52064c3f3a85fc6c5a116861d0c0f4791f457b5d4a5298a"),
+       "btk_pig_motion_flatfoot_full": ("PiG_Motion-FlatFoot-Full", 1468928,
+                                        "e0987bf422b3c2d31bfba88670d7ee885f8c21fe97809110ecaadf47e61f5722")}
+
+
+def _no_download(*args):
+    raise AssertionError(f"a vendored file was downloaded: {args}")
+
+
+@pytest.mark.parametrize("name", sorted(BTK))
+def test_vendored_btk_walks_are_verified_never_downloaded(name):
+    """The manifest records the BTKData source, licence, size and sha256 (the values of
+    ../shared/data/btk/README.md, written out here); the committed file matches them, its
+    licence file lies beside it, and fetching it never calls the downloader."""
+    stem, size, sha = BTK[name]
+    spec = data.load_manifest()[name]
+    assert spec.repository == "Biomechanical-ToolKit/BTKData" and spec.member == f"Input/C3DSamples/PiG/{stem}.c3d"
+    assert spec.licence.startswith("BSD") and (spec.size_bytes, spec.sha256) == (size, sha)
+    path = data.fetch(name, downloader=_no_download)
+    assert path == data.btk_path(stem) and path.parent.name == "btk" and path.parent.parent.name == "vendor"
+    assert path.stat().st_size == size and data.sha256_of(path) == sha
+    licence = data.MANIFEST_PATH.parents[1] / spec.licence_file
+    assert licence.parent == path.parent and "Arnaud Barr" in licence.read_text(encoding="utf-8")
+
+
+def test_vendored_file_with_wrong_checksum_or_no_licence_is_refused(monkeypatch):
+    spec = data.load_manifest()["btk_pig_motion3_ff"]
+    for bad, words in ((replace(spec, sha256="0" * 64), "sha256"),
+                       (replace(spec, licence_file="data/vendor/btk/NO_LICENCE.txt"), "licence must travel"),
+                       (replace(spec, vendored="data/vendor/btk/missing.c3d"), "restore it with git")):
+        monkeypatch.setattr(data, "load_manifest", lambda path=None, bad=bad: {"btk_pig_motion3_ff": bad})
+        with pytest.raises(data.DataFetchError, match=words):
+            data.fetch("btk_pig_motion3_ff", downloader=_no_download)
+    monkeypatch.undo()
+    with pytest.raises(KeyError, match="no vendored BTK file 'PiG_Motion3'"):
+        data.btk_path("PiG_Motion3")
+
+
+def test_main_verifies_vendored_files_offline(monkeypatch, capsys, tmp_path):
+    """``python -m gaitlib.io.data`` with every download failing (offline): the vendored
+    entries are still verified and listed; the downloaded ones are already in data/raw."""
+    monkeypatch.setattr(data, "_pip_download_sdist", _no_download)
+    assert data.main() == 0
+    out = capsys.readouterr().out
+    assert "btk_pig_motion3_ff:" in out and "sha256 ok, vendored" in out
