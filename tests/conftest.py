@@ -153,3 +153,41 @@ def patch_c3d_parameter(path: Path, group: str, name: str, values) -> None:
     struct.pack_into("<" + fmt * count, buf, body + 2 + ndims,
                      *[float(v) if fmt == "f" else int(v) for v in vals])
     Path(path).write_bytes(bytes(buf))
+
+
+def resample_c3d(src: Path, dst: Path, rate_hz: float, analog_rate_hz: float) -> Path:
+    """A copy of a real C3D resampled to another point rate (and an analog rate that is a whole
+    multiple of it, as the C3D format needs): every point linearly interpolated at the new
+    frame times (a sample next to a gap stays a gap), every analog channel at the new sample
+    times, the first frame the first new instant within the original; events keep their times."""
+    import ezc3d
+
+    c = ezc3d.c3d(str(src))
+    p = c["parameters"]
+    r0, a0 = float(p["POINT"]["RATE"]["value"][0]), float(p["ANALOG"]["RATE"]["value"][0])
+    f0 = int(c["header"]["points"]["first_frame"])
+    pts = c["data"]["points"]
+    n = pts.shape[2]
+    t = (f0 + np.arange(n)) / r0
+    k0, k1 = int(np.ceil(t[0] * rate_hz - 1e-9)), int(np.floor(t[-1] * rate_hz + 1e-9))
+    tn = np.arange(k0, k1 + 1) / rate_hz
+    near = np.clip(np.round((tn - t[0]) * r0).astype(int), 0, n - 1)
+    new = np.ones((4, pts.shape[1], len(tn)))
+    for j in range(pts.shape[1]):
+        ok = np.isfinite(pts[:3, j]).all(axis=0)
+        for i in range(3):
+            y = np.interp(tn, t[ok], pts[i, j, ok]) if ok.sum() >= 2 else np.full(len(tn), np.nan)
+            y[~ok[near]] = np.nan
+            new[i, j] = y
+    an = c["data"]["analogs"][0]
+    ta = f0 / r0 + np.arange(an.shape[1]) / a0
+    per_frame = int(round(analog_rate_hz / rate_hz))
+    tna = tn[0] + np.arange(len(tn) * per_frame) / analog_rate_hz
+    c["data"]["points"] = new
+    c["data"]["analogs"] = np.array([np.interp(tna, ta, ch) for ch in an])[None]
+    del c["data"]["meta_points"]
+    p["POINT"]["RATE"]["value"] = np.array([float(rate_hz)])
+    p["ANALOG"]["RATE"]["value"] = np.array([float(analog_rate_hz)])
+    c["header"]["points"]["first_frame"] = k0
+    c.write(str(dst))
+    return dst

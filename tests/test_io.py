@@ -262,3 +262,167 @@ def test_missing_subject_mass(tmp_path):
     assert trial.subject.mass_kg is None and trial.plates == ()
     with pytest.raises(errors.MissingSubjectDataError, match="body mass"):
         trial.subject.require_mass()
+
+
+# ----------------------------------------------------------------- real lab files as they come (issue 22)
+
+def _same_reading(a, b, *, atol=0.0):
+    """Two readings of the same trial: labels, markers, plates, events, model outputs."""
+    assert a.labels == b.labels and a.empty_labels == b.empty_labels
+    np.testing.assert_allclose(a.markers_m, b.markers_m, atol=atol, equal_nan=True)
+    np.testing.assert_array_equal(a.lab_from_c3d, b.lab_from_c3d)
+    assert a.events == b.events
+    for p, q in zip(a.plates, b.plates, strict=True):
+        np.testing.assert_array_equal(p.force_N, q.force_N)
+        np.testing.assert_array_equal(p.moment_Nm, q.moment_Nm)
+    assert a.output_labels == b.output_labels
+    for lab in a.output_labels:
+        np.testing.assert_array_equal(a.model_output(lab).values, b.model_output(lab).values)
+
+
+def _set_event_times(value):
+    def edit(c):
+        c["parameters"]["EVENT"]["TIMES"]["value"] = value(np.asarray(c["parameters"]["EVENT"]["TIMES"]["value"], float))
+    return edit
+
+
+def test_flat_event_times_are_read_like_the_2xn_layout(modified_c3d, trial):
+    """EVENT:TIMES written as one flat list of 2N numbers (minutes, seconds interleaved: the
+    2 × N array in the file's own storage order) gives the same 43 events as the 2 × N file."""
+    path = modified_c3d(_set_event_times(lambda t: t.ravel(order="F")))
+    import ezc3d
+
+    assert np.asarray(ezc3d.c3d(str(path))["parameters"]["EVENT"]["TIMES"]["value"]).shape == (86,)
+    flat = gio.load_trial(path)
+    assert len(flat.events) == 43 and flat.events == trial.events
+
+
+@pytest.mark.parametrize("value, words", [
+    (lambda t: t.ravel(order="F")[:-1], r"EVENT:TIMES has shape \(85,\)"),
+    (lambda t: t[:, :42], r"EVENT:TIMES holds 42 times as 2 × 42 for 43 EVENT:LABELS"),
+    (lambda t: t[::-1].ravel(order="F"), r"EVENT:TIMES read as a flat list of 86 .* gives minutes .* not whole numbers"),
+])
+def test_inconsistent_event_times_are_refused(modified_c3d, value, words):
+    with pytest.raises(errors.C3DReadError, match=words):
+        gio.load_trial(modified_c3d(_set_event_times(value)))
+
+
+def test_btk_walk_with_flat_event_times_keeps_its_events():
+    """The real ``PiG_Motion-FlatFoot-Full.c3d`` (BTK, vendored) stores its 12 events' times as
+    a flat list of 24; the old reading reshaped it to 2 × 12 and lost every event. Read now:
+    12 events at the file's own seconds (every second value of the list), and each event the
+    hybrid detector finds from the plates and the foot markers lies within 15 ms of a stored one."""
+    import ezc3d
+
+    from gaitlib.io.data import btk_path
+    from gaitlib.motion import events
+
+    path = btk_path("PiG_Motion-FlatFoot-Full")
+    raw = np.asarray(ezc3d.c3d(str(path))["parameters"]["EVENT"]["TIMES"]["value"], float)
+    assert raw.shape == (24,) and np.all(raw[0::2] == 0.0)
+    trial = gio.load_trial(path)
+    assert len(trial.events) == 12
+    assert sorted(e.time_s for e in trial.events) == pytest.approx(sorted(raw[1::2]))
+    assert len(trial.events_of("right", "foot_strike")) == 4 and len(trial.events_of("left", "foot_strike")) == 3
+    detected = events.detect_events_hybrid(trial)
+    assert len(detected) >= 5
+    for d in detected:
+        nearest = min(abs(e.time_s - d.time_s) for e in trial.events if (e.side, e.kind) == (d.side, d.kind))
+        assert nearest < 0.015, d
+
+
+def _prefixed(prefix: str, *, group: bool, second: str | None = None):
+    """Vicon's subject prefixes: every point label (and the PiG output lists) as
+    ``<prefix><label>``; with ``group``, SUBJECTS:USES_PREFIXES = 1 and LABEL_PREFIXES; with
+    ``second``, the last labels carry another subject's prefix."""
+    def edit(c):
+        point = c["parameters"]["POINT"]
+        labels = [prefix + lab for lab in point["LABELS"]["value"]]
+        if second:
+            labels[-5:] = [second + lab[len(prefix):] for lab in labels[-5:]]
+        point["LABELS"]["value"] = labels
+        for g in ("ANGLES", "FORCES", "MOMENTS", "POWERS", "MODELED_MARKERS"):
+            point[g]["value"] = [prefix + lab for lab in point[g]["value"]]
+        if group:
+            c["parameters"]["SUBJECTS"]["USES_PREFIXES"]["value"] = [1]
+            c.add_parameter("SUBJECTS", "LABEL_PREFIXES", [prefix] + ([second] if second else []))
+        else:
+            del c["parameters"]["SUBJECTS"]
+    return edit
+
+
+@pytest.mark.parametrize("group", [True, False])
+def test_subject_prefixes_are_stripped(modified_c3d, trial, group):
+    """``SI02:LASIS`` with SUBJECTS:USES_PREFIXES = 1 and LABEL_PREFIXES = SI02:, or with no
+    SUBJECTS group but the one ``Name:`` prefix on every label: the same reading as the file."""
+    path = modified_c3d(_prefixed("SI02:", group=group))
+    _same_reading(gio.load_trial(path), trial)
+
+
+def test_labels_of_two_subjects_are_refused(modified_c3d):
+    with pytest.raises(errors.C3DReadError, match=r"prefixes of 2 subjects \(SI02:, Anna:"):
+        gio.load_trial(modified_c3d(_prefixed("SI02:", group=True, second="Anna:")))
+
+
+def test_lower_case_labels_resolve_case_insensitively(modified_c3d, trial):
+    """Every label in lower case (``lasis``, ``rhee``…, the PiG outputs too): the protocol is
+    still detected, each marker id resolves to the lower-case label, and the trial reads the same."""
+    from gaitlib.protocols.protocol import detect_protocol
+
+    def edit(c):
+        point = c["parameters"]["POINT"]
+        point["LABELS"]["value"] = [lab.lower() for lab in point["LABELS"]["value"]]
+        for g in ("ANGLES", "FORCES", "MOMENTS", "POWERS", "MODELED_MARKERS"):
+            point[g]["value"] = [lab.lower() for lab in point[g]["value"]]
+
+    low = gio.load_trial(modified_c3d(edit))
+    assert low.labels == tuple(lab.lower() for lab in trial.labels)
+    np.testing.assert_array_equal(low.markers_m, trial.markers_m)
+    np.testing.assert_array_equal(low.lab_from_c3d, trial.lab_from_c3d)
+    assert low.output_labels == tuple(lab.lower() for lab in trial.output_labels)
+    r, r0 = detect_protocol(low.labels), detect_protocol(trial.labels)
+    assert r.protocol.name == r0.protocol.name == "hbm2"
+    assert r.label_of == {k: v.lower() for k, v in r0.label_of.items()}
+
+
+def _set_points(label: str, first: int, last: int, *, zero: bool = False, residual: float | None = None):
+    def edit(c):
+        j = list(c["parameters"]["POINT"]["LABELS"]["value"]).index(label)
+        if zero:
+            c["data"]["points"][:3, j, first:last + 1] = 0.0
+        if residual is not None:
+            c["data"]["meta_points"]["residuals"][0, j, first:last + 1] = residual
+    return edit
+
+
+@pytest.mark.parametrize("how", [{"zero": True}, {"residual": -1.0}])
+def test_zero_and_negative_residual_samples_are_gaps(modified_c3d, trial, how):
+    """(0, 0, 0) written for a marker not seen, or a negative residual (Vicon's gap): a gap,
+    filled like a NaN gap — within 2 mm of the measured path — and the rest unchanged."""
+    gapped = gio.load_trial(modified_c3d(_set_points("LLSHA", 300, 305, **how)))
+    assert gapped.filled_gaps == {"LLSHA": [(300, 305)]}
+    err = np.abs(gapped.marker("LLSHA")[300:306] - trial.marker("LLSHA")[300:306]).max()
+    assert err < 2e-3
+    keep = np.ones(trial.n_frames, bool)
+    keep[300:306] = False
+    np.testing.assert_array_equal(gapped.markers_m[keep], trial.markers_m[keep])
+
+
+def test_gap_rule_on_coordinates_and_residuals():
+    """The rule itself (no reader involved): non-finite, exact (0, 0, 0), or residual < 0."""
+    m = np.array([[[1.0, 2, 3], [0, 0, 0], [np.nan, 1, 1], [0, 0, 1]]])
+    np.testing.assert_array_equal(gio.gap_mask(m), [[False, True, True, False]])
+    np.testing.assert_array_equal(gio.gap_mask(m, np.array([[-1.0, 0, 0, 0.5]])), [[True, True, True, False]])
+
+
+def test_marker_empty_for_the_whole_trial_is_named_as_such(modified_c3d, trial):
+    """A label whose every sample is (0, 0, 0): left out of the labels (protocol detection sees
+    only markers with data), listed in ``empty_labels``, and named as empty — not missing —
+    when needed."""
+    empty = gio.load_trial(modified_c3d(_set_points("RHEE", 0, trial.n_frames - 1, zero=True)))
+    assert empty.empty_labels == ("RHEE",) and "RHEE" not in empty.labels
+    np.testing.assert_array_equal(empty.markers_m, np.delete(trial.markers_m, trial.labels.index("RHEE"), axis=1))
+    with pytest.raises(errors.MissingMarkersError, match=r"RHEE is in the file but empty \(no sample in the whole trial\)"):
+        empty.marker("RHEE")
+    with pytest.raises(errors.MissingMarkersError, match=r"RHEE is in the file but empty.*missing required markers: XHEE"):
+        gio.load_trial(empty.path, required_markers=["RHEE", "XHEE"])

@@ -73,11 +73,20 @@ class C3DReadError(C3DError):
 
 
 class MissingMarkersError(C3DError):
-    """Required marker labels are absent; ``missing`` lists them."""
+    """Required marker labels are absent; ``missing`` lists them (those not in the file, then
+    ``empty``: those in the file whose trajectory has no sample in the whole trial, named as
+    such because a label that is there but empty is a different mistake from a missing one)."""
 
-    def __init__(self, path: Path | str, missing: Sequence[str]):
-        self.missing = tuple(missing)
-        super().__init__(f"{path}: missing required markers: {', '.join(self.missing)}")
+    def __init__(self, path: Path | str, missing: Sequence[str], empty: Sequence[str] = ()):
+        self.empty = tuple(empty)
+        self.missing = tuple(missing) + self.empty
+        parts = []
+        if self.empty:
+            parts.append(f"{', '.join(self.empty)} {'is' if len(self.empty) == 1 else 'are'} in the file but "
+                         "empty (no sample in the whole trial)")
+        if missing:
+            parts.append(f"missing required markers: {', '.join(missing)}")
+        super().__init__(f"{path}: {'; '.join(parts)}")
 
 
 class MarkerGapError(C3DError):

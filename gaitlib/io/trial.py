@@ -62,7 +62,12 @@ __all__ = [
     "ModelOutput",
     "SubjectInfo",
     "Trial",
+    "MAX_GAP_S",
+    "event_seconds",
     "fill_gaps",
+    "gap_mask",
+    "max_gap_frames_at",
+    "subject_prefix",
     "infer_lab_rotation",
     "load_trial",
 ]
@@ -153,6 +158,11 @@ class Trial:
         Marker label → list of (first, last) frames filled by spline interpolation.
     unfilled_gaps : dict
         Marker label → (first, last) frames still NaN (gaps too long to fill, or at an end).
+    empty_labels : tuple of str
+        Labels of the file whose trajectories hold no sample at all (every frame a gap: NaN,
+        (0, 0, 0) or a negative residual); they are left out of ``labels`` and ``markers_m``
+        so that protocol detection sees only markers with data, and are named when a
+        computation needs them.
     """
 
     path: Path
@@ -167,6 +177,7 @@ class Trial:
     lab_from_c3d: np.ndarray
     filled_gaps: dict[str, list[tuple[int, int]]] = field(default_factory=dict)
     unfilled_gaps: dict[str, list[tuple[int, int]]] = field(default_factory=dict)
+    empty_labels: tuple[str, ...] = ()
     _outputs: dict[str, tuple[str, np.ndarray, str]] = field(default_factory=dict, repr=False)
 
     @property
@@ -190,15 +201,20 @@ class Trial:
         try:
             return self.markers_m[:, self.labels.index(label)]
         except ValueError:
-            raise MissingMarkersError(self.path, [label]) from None
+            raise MissingMarkersError(self.path, *self._absent([label])) from None
 
     def markers(self, labels: Iterable[str]) -> dict[str, np.ndarray]:
         """Several trajectories as a dict; all missing labels are reported at once."""
         labels = list(labels)
-        missing = [lab for lab in labels if lab not in self.labels]
-        if missing:
-            raise MissingMarkersError(self.path, missing)
+        absent = [lab for lab in labels if lab not in self.labels]
+        if absent:
+            raise MissingMarkersError(self.path, *self._absent(absent))
         return {lab: self.marker(lab) for lab in labels}
+
+    def _absent(self, labels: list[str]) -> tuple[list[str], list[str]]:
+        """Absent labels split into (not in the file, in the file but empty)."""
+        return ([lab for lab in labels if lab not in self.empty_labels],
+                [lab for lab in labels if lab in self.empty_labels])
 
     def plates_at_marker_rate(self) -> tuple[ForcePlate, ...]:
         """The plates resampled to the marker rate (see :meth:`ForcePlate.resampled`)."""
@@ -248,6 +264,30 @@ class Trial:
 
 
 # --------------------------------------------------------------------------- helpers
+
+
+#: Longest marker gap filled by default, s: 10 frames at the thesis's 100 Hz.
+MAX_GAP_S = 0.1
+
+
+def max_gap_frames_at(rate_hz: float) -> int:
+    """:data:`MAX_GAP_S` in frames at ``rate_hz`` (10 at 100 Hz, 6 at 60 Hz, 12 at 120 Hz)."""
+    return max(1, int(round(MAX_GAP_S * rate_hz)))
+
+
+def gap_mask(markers: np.ndarray, residuals: np.ndarray | None = None) -> np.ndarray:
+    """Which marker samples are gaps, shape (n_frames, n_markers).
+
+    A gap is a sample that is not finite, exactly (0, 0, 0) (how many writers fill a frame
+    where a marker was not seen) or whose ``POINT`` residual is negative (C3D User Guide,
+    "3D point data": a residual of −1 marks an invalid sample; this is how Vicon stores a gap,
+    whatever coordinates the sample holds). ``markers`` (n_frames, n_markers, 3); ``residuals``
+    (n_frames, n_markers) or None.
+    """
+    gap = ~np.isfinite(markers).all(axis=2) | (markers == 0.0).all(axis=2)
+    if residuals is not None:
+        gap |= residuals < 0
+    return gap
 
 
 def fill_gaps(
@@ -356,10 +396,11 @@ def infer_lab_rotation(
 
 
 def _pelvis_roles(labels: Sequence[str], markers_c3d: np.ndarray, path: Path,
-                  protocol: object | None) -> tuple[dict[str, np.ndarray], set[str]]:
+                  protocol: object | None, empty: Sequence[str] = ()) -> tuple[dict[str, np.ndarray], set[str]]:
     """Pelvis role trajectories for :func:`infer_lab_rotation` from the first protocol (the
     given one, else any shipped one) whose lab-frame markers the file has, and the labels
-    used."""
+    used. When none has them, the error names the pelvis markers that are in the file but
+    empty (``empty``), the likely cause, before what each protocol needs."""
     candidates = [load_protocol(protocol)] if protocol is not None else \
         [load_protocol(n) for n in available_protocols()]
     for p in candidates:
@@ -369,38 +410,111 @@ def _pelvis_roles(labels: Sequence[str], markers_c3d: np.ndarray, path: Path,
                     for k, labs in roles.items()}, {lab for labs in roles.values() for lab in labs}
     need = "; ".join(f"{p.name}: {', '.join(m for alt in p.lab_frame.get('anterior', ()) for m in alt)} / "
                      f"{' or '.join('+'.join(a) for a in p.lab_frame.get('posterior', ()))}" for p in candidates)
-    raise MissingMarkersError(path, [f"pelvis markers to infer the lab frame ({need})"])
+    pelvis_ids = {m for p in candidates for alts in p.lab_frame.values() for alt in alts for m in alt}
+    hollow = sorted({lab for p in candidates for mid, lab in p.markerset.resolve_labels(empty).items()
+                     if mid in pelvis_ids})
+    raise MissingMarkersError(path, [f"pelvis markers to infer the lab frame ({need})"], empty=hollow)
 
 
 _BONE_SUFFIXES = ("O", "A", "L", "P")
 
 
-def _split_point_labels(labels: list[str], params: dict) -> tuple[list[int], dict[int, str]]:
-    """Indices of physical markers, and model-output indices with their kind."""
+def _point_labels(params: dict) -> list[str]:
+    """``POINT:LABELS`` continued in ``LABELS2``, ``LABELS3``… (the C3D guide's way past 255
+    points), stripped."""
+    out: list[str] = []
+    k = 1
+    while (v := param(params, "POINT", "LABELS" if k == 1 else f"LABELS{k}")) is not None:
+        out += [str(s).strip() for s in v]
+        k += 1
+    return out
+
+
+def subject_prefix(labels: Sequence[str], params: dict, *, path: Path | str = "") -> str:
+    """The subject prefix to strip from point labels (``"Matt:"`` of ``Matt:LASI``), or ``""``.
+
+    Vicon Nexus writes ``SUBJECTS:USES_PREFIXES = 1`` and the prefixes in
+    ``SUBJECTS:LABEL_PREFIXES`` when it names points ``<subject>:<label>``; files edited by
+    other tools keep the prefixes without the group. So the prefix is the one listed there,
+    or, without the group, the ``Name:`` that every labelled trajectory (unlabelled ``*N``
+    excepted) shares. Labels carrying the prefixes of several subjects are refused
+    (:class:`C3DReadError`): a trial is one subject's.
+    """
+    named = [lab for lab in labels if not re.fullmatch(UNLABELLED_PATTERN, lab)]
+    uses = scalar(param(params, "SUBJECTS", "USES_PREFIXES", None))
+    listed = [str(x).strip() for x in (param(params, "SUBJECTS", "LABEL_PREFIXES", []) or []) if str(x).strip()]
+    if uses and listed:
+        found = [pre for pre in listed if any(lab.startswith(pre) for lab in named)]
+        if len(found) > 1:
+            raise C3DReadError(f"{path}: point labels carry the prefixes of {len(found)} subjects "
+                               f"({', '.join(found)}; SUBJECTS:LABEL_PREFIXES); gaitlib reads one subject's trial")
+        return found[0] if found else ""
+    heads = {lab.split(":", 1)[0] + ":" if ":" in lab else "" for lab in named}
+    if len(heads) == 1 and (pre := heads.pop()) and all(len(lab) > len(pre) for lab in named):
+        return pre
+    return ""
+
+
+def _split_point_labels(labels: list[str], params: dict, prefix: str = "") -> tuple[list[int], dict[int, str]]:
+    """Indices of physical markers, and model-output indices with their kind (``labels``
+    already without the subject ``prefix``, which is stripped from the group lists too)."""
     kinds = {}
     for group, kind in (("ANGLES", "angle"), ("FORCES", "force"), ("MOMENTS", "moment"),
                         ("POWERS", "power"), ("MODELED_MARKERS", "modeled_marker")):
         for lab in param(params, "POINT", group, []) or []:
-            kinds[lab] = kind
-    label_set = set(labels)
-    # Vicon "bones": virtual segment axes XXXO/XXXA/XXXL/XXXP written by Plug-in-Gait.
+            lab = str(lab).strip()
+            kinds[lab[len(prefix):] if prefix and lab.startswith(prefix) else lab] = kind
+    by_upper = {lab.upper(): lab for lab in labels}
+    # Vicon "bones": virtual segment axes XXXO/XXXA/XXXL/XXXP written by Plug-in-Gait (any case).
     for lab in labels:
-        if re.fullmatch(r"[A-Z]{3}O", lab) and all(lab[:3] + s in label_set for s in _BONE_SUFFIXES):
+        if re.fullmatch(r"[A-Z]{3}O", lab.upper()) and all(lab[:3].upper() + s in by_upper for s in _BONE_SUFFIXES):
             for s in _BONE_SUFFIXES:
-                kinds[lab[:3] + s] = "bone"
+                kinds[by_upper[lab[:3].upper() + s]] = "bone"
     physical = [i for i, lab in enumerate(labels) if lab not in kinds and not re.fullmatch(UNLABELLED_PATTERN, lab)]
     outputs = {i: kinds[lab] for i, lab in enumerate(labels) if lab in kinds}
     return physical, outputs
 
 
-def _events(params: dict, rate: float, first_frame: int, n_frames: int) -> tuple[GaitEvent, ...]:
+def event_seconds(times: np.ndarray, n_events: int, *, path: Path | str = "") -> np.ndarray:
+    """Event times in s from ``EVENT:TIMES``, shape (n_events,).
+
+    The C3D User Guide ("The EVENT group") stores each event's time as two reals, minutes and
+    seconds (time = 60·minutes + seconds), in a parameter of dimensions 2 × N; C3D arrays are
+    stored first index fastest, so the values run minutes₁, seconds₁, minutes₂, seconds₂, …
+    Some writers (e.g. Vicon Nexus for the BTK sample ``PiG_Motion-FlatFoot-Full.c3d``) declare
+    the same 2N values with one dimension, which ezc3d returns as a flat vector: the same
+    interleaved order, read here the same way. Anything else — an odd count, a count that does
+    not match the ``N`` event labels, minutes that are not whole and non-negative (the two rows
+    swapped, or seconds only) — is refused with :class:`C3DReadError`.
+    """
+    t = np.asarray(times, dtype=float)
+    if t.ndim == 2 and t.shape[0] == 2:
+        minutes, seconds = t[0], t[1]
+        layout = f"2 × {t.shape[1]}"
+    elif t.ndim == 1 and t.size % 2 == 0:
+        minutes, seconds = t[0::2], t[1::2]
+        layout = f"a flat list of {t.size} (minutes and seconds interleaved)"
+    else:
+        raise C3DReadError(f"{path}: EVENT:TIMES has shape {t.shape}; the C3D guide stores 2 × N "
+                           "(minutes, seconds) per event")
+    if len(seconds) != n_events:
+        raise C3DReadError(f"{path}: EVENT:TIMES holds {len(seconds)} times as {layout} for {n_events} "
+                           "EVENT:LABELS; the file's events are inconsistent")
+    ok = np.isfinite(minutes) & np.isfinite(seconds)
+    if np.any(minutes[ok] < 0) or np.any(np.abs(minutes[ok] - np.round(minutes[ok])) > 1e-6):
+        raise C3DReadError(f"{path}: EVENT:TIMES read as {layout} gives minutes "
+                           f"{np.unique(minutes[ok])[:4].tolist()}, not whole numbers ≥ 0; the file's event "
+                           "times are inconsistent")
+    return minutes * 60.0 + seconds
+
+
+def _events(params: dict, rate: float, first_frame: int, n_frames: int, path: Path | str = "") -> tuple[GaitEvent, ...]:
     times = np.asarray(param(params, "EVENT", "TIMES", []), dtype=float)
     labels = list(param(params, "EVENT", "LABELS", []) or [])
     contexts = list(param(params, "EVENT", "CONTEXTS", []) or [])
     if times.size == 0 or not labels:
         return ()
-    times = times.reshape(2, -1)
-    seconds = times[0] * 60.0 + times[1]
+    seconds = event_seconds(times, len(labels), path=path)
     kinds = {"foot strike": "foot_strike", "foot off": "foot_off"}
     out = []
     for t, lab, ctx in zip(seconds, labels, contexts):
@@ -449,7 +563,7 @@ def load_trial(
     path: str | Path,
     *,
     required_markers: Iterable[str] = (),
-    max_gap_frames: int = 10,
+    max_gap_frames: int | None = None,
     long_gaps: str = "keep",
     lab_from_c3d: np.ndarray | None = None,
     protocol: object | None = None,
@@ -461,13 +575,17 @@ def load_trial(
     path : str or Path
     required_markers : iterable of str
         Labels that must be present; all missing ones are reported together.
-    max_gap_frames : int
-        Marker gaps up to this length (frames) are filled by cubic spline.
+    max_gap_frames : int, optional
+        Marker gaps up to this length (frames) are filled by cubic spline; default
+        :data:`MAX_GAP_S` (0.1 s) at the file's rate, 10 frames at 100 Hz. A gap is a
+        non-finite sample, an exact (0, 0, 0) or a negative residual (:func:`gap_mask`).
     long_gaps : {"keep", "error"}
         Longer gaps (and gaps at the trial ends): kept as NaN and listed in
         ``Trial.unfilled_gaps`` (default; the pipeline gives those frames zero weight), or
         :class:`MarkerGapError` naming the marker and frames. Unlabelled trajectories
-        (``*NN``) are dropped on reading and never gap-filled.
+        (``*NN``) are dropped on reading and never gap-filled; so are labelled ones without
+        any sample (``Trial.empty_labels``). A subject prefix (``Matt:LASI``) is stripped
+        from the labels (:func:`subject_prefix`).
     lab_from_c3d : ndarray (3, 3), optional
         Override the inferred C3D → lab rotation.
     protocol : str or Protocol, optional
@@ -491,19 +609,31 @@ def load_trial(
         raise C3DReadError(f"{path}: POINT:RATE missing or not positive")
     unit = str((param(params, "POINT", "UNITS", ["mm"]) or ["mm"])[0])
     length_factor = unit_factor(LENGTH_TO_M, unit, "point length", path)
-    labels_all = [s.strip() for s in param(params, "POINT", "LABELS", [])]
+    labels_all = _point_labels(params)
+    prefix = subject_prefix(labels_all, params, path=path)
+    if prefix:
+        labels_all = [lab[len(prefix):] if lab.startswith(prefix) else lab for lab in labels_all]
     points = np.asarray(c3d["data"]["points"][:3], dtype=float).transpose(2, 1, 0)  # (n, m, 3)
+    if points.shape[1] != len(labels_all):
+        raise C3DReadError(f"{path}: {points.shape[1]} points but {len(labels_all)} POINT:LABELS")
     first_frame = int(c3d["header"]["points"]["first_frame"])
-    physical, output_kinds = _split_point_labels(labels_all, params)
-
-    labels = tuple(labels_all[i] for i in physical)
-    missing = [lab for lab in required_markers if lab not in labels]
-    if missing:
-        raise MissingMarkersError(path, missing)
+    physical, output_kinds = _split_point_labels(labels_all, params, prefix)
 
     raw_plates, analog_rate = read_c3d_plates(c3d, path, length_factor=length_factor)  # C3D axes
     markers_c3d = points[:, physical] * length_factor
-    markers_c3d[~np.isfinite(markers_c3d).all(axis=2)] = np.nan
+    residuals = c3d["data"].get("meta_points", {}).get("residuals")
+    markers_c3d[gap_mask(markers_c3d, None if residuals is None or not np.size(residuals)
+                         else np.asarray(residuals[0], dtype=float)[physical].T)] = np.nan
+    has_data = np.isfinite(markers_c3d).all(axis=2).any(axis=0)
+    empty = tuple(labels_all[i] for i, ok in zip(physical, has_data) if not ok)
+    labels = tuple(labels_all[i] for i, ok in zip(physical, has_data) if ok)
+    markers_c3d = markers_c3d[:, has_data]
+    absent = [lab for lab in required_markers if lab not in labels]
+    if absent:
+        raise MissingMarkersError(path, [lab for lab in absent if lab not in empty],
+                                  [lab for lab in absent if lab in empty])
+    if max_gap_frames is None:
+        max_gap_frames = max_gap_frames_at(rate)
     markers_c3d, filled = fill_gaps(markers_c3d, labels, max_gap_frames=max_gap_frames, path=path,
                                     long_gaps=long_gaps)
     unfilled = {lab: contiguous_runs(np.isnan(markers_c3d[:, j]).any(axis=1)) for j, lab in enumerate(labels)
@@ -511,7 +641,7 @@ def load_trial(
 
     pelvis = None
     if lab_from_c3d is None:
-        pelvis, pelvis_labels = _pelvis_roles(labels, markers_c3d, path, protocol)
+        pelvis, pelvis_labels = _pelvis_roles(labels, markers_c3d, path, protocol, empty)
         total_f = sum(p.force_N for p in raw_plates) if raw_plates else None
         lab_from_c3d = infer_lab_rotation(pelvis, total_f, path=path)
     R_lab = np.asarray(lab_from_c3d, dtype=float)
@@ -553,9 +683,10 @@ def load_trial(
         plates=tuple(plates),
         analog_rate_hz=analog_rate,
         subject=_subject(params),
-        events=_events(params, rate, first_frame, markers.shape[0]),
+        events=_events(params, rate, first_frame, markers.shape[0], path),
         lab_from_c3d=R_lab,
         filled_gaps=filled,
         unfilled_gaps=unfilled,
+        empty_labels=empty,
         _outputs=outputs,
     )

@@ -374,9 +374,9 @@ class MarkerSet:
                 if n in kinds:
                     raise MarkerSetError(f"{source}: {n!r} is both {kinds[n]} and {kind}")
                 kinds[n] = kind
-        labels = [n for m in markers.values() for n in m.names]
+        labels = [n.casefold() for m in markers.values() for n in m.names]
         if len(set(labels)) != len(labels):
-            raise MarkerSetError(f"{source}: duplicate marker labels or aliases")
+            raise MarkerSetError(f"{source}: duplicate marker labels or aliases (compared case-insensitively)")
         for m in markers.values():
             if m.label != m.id and m.label in kinds:
                 raise MarkerSetError(f"{source}: label {m.label!r} of marker {m.id} clashes with a symbol")
@@ -457,24 +457,41 @@ class MarkerSet:
 
     # ------------------------------------------------------------------ helpers
     def marker_id(self, key: str) -> str:
-        """Marker id for an id, a C3D label or an alias; raises ``KeyError`` if unknown."""
+        """Marker id for an id, a C3D label or an alias (compared case-insensitively, as
+        :meth:`resolve_labels`); raises ``KeyError`` if unknown."""
         if key in self.markers:
             return key
         for m in self.markers.values():
             if key in m.names:
                 return m.id
+        for m in self.markers.values():
+            if key.casefold() in (n.casefold() for n in m.names):
+                return m.id
         raise KeyError(f"marker set {self.name!r} has no marker {key!r}")
 
     def resolve_labels(self, labels: Iterable[str]) -> dict[str, str]:
         """Marker id → the label it has in a file with these ``labels`` (label, else the
-        first alias present); markers absent from the file are left out."""
+        first alias present); markers absent from the file are left out.
+
+        Labels are compared case-insensitively (``lasi`` is ``LASI``: some writers and
+        hand-edited files use lower case), an exact match first: a file holding both
+        spellings gets the one the table names."""
+        labels = list(labels)
         present = set(labels)
+        folded: dict[str, str] = {}
+        for lab in labels:
+            folded.setdefault(lab.casefold(), lab)
         out = {}
         for m in self.markers.values():
             for n in m.names:
                 if n in present:
                     out[m.id] = n
                     break
+            else:
+                for n in m.names:
+                    if n.casefold() in folded:
+                        out[m.id] = folded[n.casefold()]
+                        break
         return out
 
     def for_markers(self, present_ids: Iterable[str]) -> "MarkerSet":

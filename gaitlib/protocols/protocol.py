@@ -65,11 +65,26 @@ class ProtocolError(MarkerSetError):
 class UnknownProtocolError(ProtocolError):
     """No protocol fits a file's labels; the message lists what each one misses."""
 
-    def __init__(self, path: str, missing: Mapping[str, list[str]]):
-        lines = "; ".join(f"{name}: missing {', '.join(m[:8])}{' …' if len(m) > 8 else ''}"
-                          for name, m in missing.items())
-        super().__init__(f"{path}: no marker protocol fits the file's labels ({lines})")
+    def __init__(self, path: str, missing: Mapping[str, list[str]], empty: Mapping[str, list[str]] | None = None):
+        empty = dict(empty or {})
+
+        def line(name: str) -> str:
+            m, e = missing.get(name, []), empty.get(name, [])
+            parts = ([f"empty (no sample in the whole trial) {', '.join(e)}"] if e else []) + \
+                    ([f"missing {', '.join(m[:8])}{' …' if len(m) > 8 else ''}"] if m else [])
+            return f"{name}: {', '.join(parts)}"
+
+        lines = "; ".join(line(name) for name in {**missing, **empty})
+        # a protocol that only lacks data in markers the file has: that is the cause to name first
+        only_empty = [(name, e) for name, e in empty.items() if e and not missing.get(name)]
+        lead = ""
+        if only_empty:
+            name, e = only_empty[0]
+            lead = (f"{', '.join(e)} {'is' if len(e) == 1 else 'are'} in the file but empty (no sample in the "
+                    f"whole trial), and protocol {name} needs {'it' if len(e) == 1 else 'them'}; ")
+        super().__init__(f"{path}: {lead}no marker protocol fits the file's markers ({lines})")
         self.missing = dict(missing)
+        self.empty = empty
 
 
 @dataclass(frozen=True)
@@ -183,17 +198,24 @@ class Protocol:
             out += [(a, b, side) for a, b in pairs]
         return out
 
-    def resolve(self, labels: Iterable[str]) -> ResolvedProtocol:
-        """Fit the protocol to a file's marker ``labels`` (aliases accepted)."""
+    def resolve(self, labels: Iterable[str], *, empty: Iterable[str] = ()) -> ResolvedProtocol:
+        """Fit the protocol to a file's marker ``labels`` (aliases accepted, case-insensitively).
+
+        ``empty`` are labels the file has but without any sample (a reader leaves them out of
+        ``labels``): a required marker found among them is reported in
+        :attr:`ResolvedProtocol.empty` under its file label instead of as missing."""
         labels = list(labels)
         label_of = self.markerset.resolve_labels(labels)
-        missing = [self.markerset.markers[m].label for m in self.required_markers if m not in label_of]
+        hollow = self.markerset.resolve_labels(empty)
+        absent = [m for m in self.required_markers if m not in label_of]
+        missing = [self.markerset.markers[m].label for m in absent if m not in hollow]
         ms = self.markerset.for_markers(label_of)
         feet = {}
         for side, (heel, toe) in self.feet.items():
             if heel in label_of and toe in label_of:
                 feet[side] = (label_of[heel], label_of[toe])
-        return ResolvedProtocol(self, ms, label_of, tuple(missing), feet)
+        return ResolvedProtocol(self, ms, label_of, tuple(missing), feet,
+                                tuple(hollow[m] for m in absent if m in hollow))
 
     def lab_frame_labels(self, label_of: Mapping[str, str]) -> dict[str, list[str]] | None:
         """The labels :func:`gaitlib.io.trial.infer_lab_rotation` needs (``anterior``,
@@ -219,10 +241,12 @@ class ResolvedProtocol:
     label_of: Mapping[str, str]
     missing: tuple[str, ...]
     feet: Mapping[str, tuple[str, str]]
+    #: Required markers whose labels are in the file but empty (no sample in the whole trial).
+    empty: tuple[str, ...] = ()
 
     @property
     def ok(self) -> bool:
-        return not self.missing
+        return not self.missing and not self.empty
 
 
 def _protocol_from_markerset(ms: MarkerSet) -> Protocol:
@@ -348,25 +372,32 @@ def available_protocols() -> tuple[str, ...]:
     return tuple(n for n in available_markersets() if "model" in load_markerset(n).protocol)
 
 
-def detect_protocol(labels: Iterable[str], *, path: str = "<labels>") -> ResolvedProtocol:
+def detect_protocol(labels: Iterable[str], *, path: str = "<labels>", empty: Iterable[str] = ()) -> ResolvedProtocol:
     """The shipped protocol whose required markers the file has; among several, the one
     that uses the most of the file's markers (``pig_full`` over ``pig_lower``).
+
+    ``labels`` should be the markers *with data* (a reader's labels without the ones empty
+    for the whole trial, :attr:`gaitlib.io.Trial.empty_labels`, passed as ``empty``): a
+    full-body label set whose upper-body trajectories hold nothing is a lower-body trial.
 
     Raises
     ------
     UnknownProtocolError
-        No protocol fits; the message lists what each one misses.
+        No protocol fits; the message lists what each one misses (and which of its markers
+        are in the file but empty).
     """
-    labels = list(labels)
-    fits, missing = [], {}
+    labels, empty = list(labels), list(empty)
+    fits, missing, hollow = [], {}, {}
     for name in available_protocols():
-        r = load_protocol(name).resolve(labels)
+        r = load_protocol(name).resolve(labels, empty=empty)
         if r.ok:
             fits.append(r)
         else:
             missing[name] = list(r.missing)
+            if r.empty:
+                hollow[name] = list(r.empty)
     if not fits:
-        raise UnknownProtocolError(path, missing)
+        raise UnknownProtocolError(path, missing, hollow)
     return max(fits, key=lambda r: (len(r.label_of), r.protocol.n_segments))
 
 
@@ -374,20 +405,21 @@ def resolve_protocol(trial, protocol: str | Protocol | None = None) -> ResolvedP
     """The trial's protocol: the named one (checked against the file's labels) or the
     shipped one detected from the labels (``None`` or ``"auto"``).
 
-    ``trial`` is anything with ``labels`` (marker labels) and ``path`` — a
-    :class:`gaitlib.io.Trial` in the chain (this layer sits below :mod:`gaitlib.io`, so it
-    names no reader type).
+    ``trial`` is anything with ``labels`` (marker labels with data), ``path`` and optionally
+    ``empty_labels`` (labels in the file without data) — a :class:`gaitlib.io.Trial` in the
+    chain (this layer sits below :mod:`gaitlib.io`, so it names no reader type).
 
     Raises
     ------
     MissingMarkersError
         The named protocol needs labels the trial lacks.
     """
+    empty = tuple(getattr(trial, "empty_labels", ()))
     if protocol is None or protocol == "auto":
-        return detect_protocol(trial.labels, path=str(trial.path))
-    r = load_protocol(protocol).resolve(trial.labels)
+        return detect_protocol(trial.labels, path=str(trial.path), empty=empty)
+    r = load_protocol(protocol).resolve(trial.labels, empty=empty)
     if not r.ok:
-        raise MissingMarkersError(trial.path, list(r.missing))
+        raise MissingMarkersError(trial.path, list(r.missing), list(r.empty))
     return r
 
 
