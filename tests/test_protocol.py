@@ -42,11 +42,15 @@ def test_shipped_protocols_and_topologies():
 
 def test_no_marker_label_in_library_code():
     """Every label and alias of every shipped set, quoted in a .py file of gaitlib, is a
-    protocol-specific assumption in code: there must be none."""
+    protocol-specific assumption in code: there must be none. An alias that is the marker's
+    own id (thesis37 accepts its ids M1…M37 as labels) is a rule symbol, not a label: ids are
+    what code and docstrings may name (``"M3"``), and the thesis's joint torques M1–M6 share
+    those names; such an alias is checked only where it is also the marker's label (the
+    Plug-in-Gait sets, whose ids are their labels, stay checked)."""
     labels = set()
     for name in available_markersets():
         for m in load_markerset(name).markers.values():
-            labels |= set(m.names)
+            labels |= {n for n in m.names if n != m.id or n == m.label}
     hits = []
     for path in LIB.rglob("*.py"):
         text = path.read_text(encoding="utf-8")
@@ -317,3 +321,79 @@ def test_lateral_medial_check_is_skipped_without_medial_markers(tmp_path, trial,
         warnings.simplefilter("error")
         check_lateral_medial(walk, resolved)
         check_lateral_medial(_swap(walk, "LKNE", "RKNE"), load_protocol("pig_lower").resolve(walk.labels))
+
+
+# --- real lab files as they come (issue 22) -----------------------------------------------
+
+def test_auto_detection_uses_markers_with_data(tmp_path, fullbody_file, capsys):
+    """The full-body Plug-in-Gait walk with every upper-body marker left in the label list but
+    empty for the whole trial (half written as gaps with a negative residual, half as
+    (0, 0, 0)): ``auto`` picks ``pig_lower`` — it used to pick ``pig_full`` and crash in the
+    model fit — and the joint moments equal those of the original file run with
+    ``--markerset pig_lower``."""
+    import ezc3d
+
+    from gaitlib.apps.cli import main
+    from gaitlib.io.trial import load_trial
+
+    full = load_trial(fullbody_file)
+    upper = sorted(set(load_protocol("pig_full").resolve(full.labels).label_of.values())
+                   - set(load_protocol("pig_lower").resolve(full.labels).label_of.values()))
+    assert len(upper) >= 15
+    c = ezc3d.c3d(str(fullbody_file))
+    labels = list(c["parameters"]["POINT"]["LABELS"]["value"])
+    for k, lab in enumerate(upper):
+        j = labels.index(lab)
+        if k % 2:
+            c["data"]["points"][:3, j, :] = 0.0
+        else:
+            c["data"]["points"][:3, j, :] = np.nan
+            c["data"]["meta_points"]["residuals"][0, j, :] = -1.0
+    copy = tmp_path / "upper_body_empty.c3d"
+    c.write(str(copy))
+    emptied = load_trial(copy)
+    assert sorted(emptied.empty_labels) == upper
+    assert detect_protocol(emptied.labels, empty=emptied.empty_labels).protocol.name == "pig_lower"
+    assert main(["ida", str(copy), "--out", str(tmp_path / "auto")]) == 0
+    assert "marker protocol: pig_lower (detected)" in capsys.readouterr().err
+    assert main(["ida", str(fullbody_file), "--out", str(tmp_path / "forced"), "--markerset", "pig_lower"]) == 0
+    auto = np.genfromtxt(tmp_path / "auto" / "joint_moments.csv", delimiter=",", names=True)
+    forced = np.genfromtxt(tmp_path / "forced" / "joint_moments.csv", delimiter=",", names=True)
+    assert auto.dtype.names == forced.dtype.names and len(auto) == len(forced) == full.n_frames
+    for name in auto.dtype.names:
+        np.testing.assert_allclose(auto[name], forced[name], rtol=1e-7, atol=1e-9, equal_nan=True)
+
+
+def test_thesis_marker_ids_are_accepted_as_labels(synthetic_walk, tmp_path):
+    """A thesis37 walk labelled with the thesis's own ids M1 … M37 (Table 3.3 / A.1) instead
+    of our labels: read (the lab frame from M7, M14, M15), detected by ``auto`` as thesis37 and
+    accepted by it, with the same markers and joint centres as the labelled file."""
+    import warnings
+
+    import ezc3d
+
+    from gaitlib.core.errors import GaitlibWarning
+    from gaitlib.io.trial import load_trial
+    from gaitlib.protocols.protocol import resolve_protocol
+
+    walk = synthetic_walk("thesis37")
+    ms = load_markerset("thesis37")
+    to_id = {m.label: m.id for m in ms.markers.values()}
+    c = ezc3d.c3d(str(walk.path))
+    c["parameters"]["POINT"]["LABELS"]["value"] = [to_id.get(lab, lab) for lab in c["parameters"]["POINT"]["LABELS"]["value"]]
+    copy = tmp_path / "thesis_ids.c3d"
+    c.write(str(copy))
+    with warnings.catch_warnings():  # the synthetic plates' centre-of-pressure warnings, as in _synthetic_markers
+        warnings.simplefilter("ignore", GaitlibWarning)
+        ids = load_trial(copy)
+    assert set(ids.labels) == set(ms.markers) and len(ids.labels) == 37
+    order = [ids.labels.index(to_id[lab]) for lab in walk.labels]
+    np.testing.assert_array_equal(ids.markers_m[:, order], walk.markers_m)
+    np.testing.assert_array_equal(ids.lab_from_c3d, walk.lab_from_c3d)
+    r = detect_protocol(ids.labels)
+    assert r.protocol.name == "thesis37" and r.label_of == {mid: mid for mid in ms.markers}
+    assert resolve_protocol(ids, "thesis37").ok
+    _, jc_ids = C_markers.joint_targets(ids, protocol="thesis37", filter="none")
+    _, jc = C_markers.joint_targets(walk, protocol="thesis37", filter="none")
+    for j in ms.joints:
+        np.testing.assert_array_equal(jc_ids.joint(j), jc.joint(j))
