@@ -179,3 +179,57 @@ def test_out_under_a_regular_file_is_one_line_and_exit_2(tmp_path, trial_file, c
         lines = capsys.readouterr().err.strip().splitlines()
         assert lines == [f"gaitlib ida: --out {out}: {plain} is not a directory"], lines
     assert plain.read_text() == "not a directory"
+
+
+# --- real lab files as they come (issue 22) -----------------------------------------------
+
+def _moments(out: Path) -> np.ndarray:
+    return np.genfromtxt(out / "joint_moments.csv", delimiter=",", names=True)
+
+
+@pytest.mark.parametrize("rate_hz", [60.0, 120.0])
+def test_cli_at_60_and_120_hz_agrees_with_100_hz(tmp_path, trial_file, capsys, rate_hz):
+    """The treadmill trial resampled to 60 and 120 Hz (plates to 1200 Hz, a whole multiple):
+    the chain runs and its joint moments follow the 100 Hz run's within 3 % of each moment's
+    range (RMSE). The thesis's SSA window of 10 samples, taken as samples, spans 0.17 s at
+    60 Hz and over-smooths (up to 10.5 % of range before issue 22); it is kept at 0.1 s."""
+    from conftest import resample_c3d
+
+    from gaitlib.io.trial import load_trial
+
+    copy = resample_c3d(trial_file, tmp_path / f"treadmill_{rate_hz:g}.c3d", rate_hz, 1200.0)
+    resampled = load_trial(copy)
+    assert resampled.marker_rate_hz == rate_hz and len(resampled.events) == 43
+    assert main(["ida", str(copy), "--out", str(tmp_path / "r")]) == 0
+    assert main(["ida", str(trial_file), "--out", str(tmp_path / "base")]) == 0
+    capsys.readouterr()
+    got, base = _moments(tmp_path / "r"), _moments(tmp_path / "base")
+    worst = 0.0
+    for name in base.dtype.names[1:]:
+        ref = np.interp(got["time_s"], base["time_s"], base[name], left=np.nan, right=np.nan)
+        ok = np.isfinite(ref) & np.isfinite(got[name])
+        span = np.nanmax(base[name]) - np.nanmin(base[name])
+        assert ok.sum() > 0.6 * len(got)
+        worst = max(worst, np.sqrt(np.mean((got[name][ok] - ref[ok]) ** 2)) / span)
+    assert worst < 0.03, worst
+
+
+@pytest.mark.parametrize("stem, mass", [("PiG_Motion3_FF", "74"), ("PiG_Motion-FlatFoot-Full", "47.5")])
+def test_cli_on_the_btk_walks_never_shows_a_traceback(tmp_path, capsys, stem, mass):
+    """Both real Plug-in-Gait walks: as they come, ``gaitlib ida`` ends in one line (exit 2 —
+    the mass check may refuse them — or 0), never a traceback; with the file's own mass forced
+    it writes the outputs, with the file's stored events (12 each)."""
+    from gaitlib.io.data import btk_path
+    from gaitlib.io.trial import load_trial
+
+    path = btk_path(stem)
+    assert len(load_trial(path).events) == 12
+    rc = main(["ida", str(path), "--out", str(tmp_path / "as_is")])
+    err = capsys.readouterr().err
+    assert rc in (0, 2) and "Traceback" not in err
+    if rc == 2:
+        assert err.strip().splitlines()[-1].startswith("gaitlib ida: "), err
+    assert main(["ida", str(path), "--out", str(tmp_path / "forced"), "--mass", mass]) == 0
+    err = capsys.readouterr().err
+    assert "no events in the file" not in err and "Traceback" not in err
+    assert np.isfinite(np.column_stack([_moments(tmp_path / "forced")[n] for n in ("knee_r_moment_x", "hip_l_moment_y")])).any()

@@ -22,7 +22,7 @@ from gaitlib.core.rotations import (
     rotation_to_quaternion,
 )
 from gaitlib.motion.markers import parse_filter
-from gaitlib.motion.signal import THESIS_SSA, SplineTrajectory, fit_spline, ssa_filter
+from gaitlib.motion.signal import THESIS_SSA, SplineTrajectory, fit_spline, ssa_filter, thesis_ssa_at
 
 __all__ = [
     "smooth_motion",
@@ -146,9 +146,13 @@ def smooth_coordinates(t_s: np.ndarray, z: np.ndarray, *, filter: str = "ssa", s
                        spline_rmse_tolerance: float = 1e-5) -> SplineTrajectory:
     """The offline smoothing of the independent coordinates (thesis Section 4.3.2): SSA
     again on z when the marker filter is ``"ssa"`` (options ``ssa``, default
-    :data:`gaitlib.motion.signal.THESIS_SSA`), then quintic smoothing splines within
+    :func:`gaitlib.motion.signal.thesis_ssa_at` the rate of ``t_s``: the thesis's window of 0.1 s), then quintic smoothing splines within
     ``spline_rmse_tolerance`` (m and rad) whose analytic derivatives give ż and z̈."""
-    opts = dict(THESIS_SSA) if ssa is None else dict(ssa)
+    if ssa is None:
+        dt = np.diff(np.asarray(t_s, dtype=float))
+        opts = thesis_ssa_at(1.0 / float(np.median(dt))) if dt.size else dict(THESIS_SSA)
+    else:
+        opts = dict(ssa)
     zf = ssa_filter(z, **opts).filtered if opts and parse_filter(filter)[0] == "ssa" else z
     return fit_spline(t_s, zf, rmse_tolerance=spline_rmse_tolerance)
 

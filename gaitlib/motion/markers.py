@@ -11,7 +11,7 @@ import numpy as np
 from gaitlib.body.anthropometry import trial_geometry
 from gaitlib.core.errors import ParameterError
 from gaitlib.io.trial import Trial
-from gaitlib.motion.signal import THESIS_SSA, butterworth_filter_runs, ssa_filter_runs
+from gaitlib.motion.signal import butterworth_filter_runs, ssa_filter_runs, thesis_ssa_at
 from gaitlib.protocols.joint_centres import JointCentres, joint_centres
 from gaitlib.protocols.protocol import Protocol, ResolvedProtocol, resolve_protocol
 from gaitlib.protocols.targets import Targets
@@ -52,7 +52,7 @@ def filter_markers(markers: Mapping[str, np.ndarray], *, filter: str | None, rat
         return dict(markers)
     stacked = np.stack(list(markers.values()), axis=1)
     if kind == "ssa":
-        opts = dict(THESIS_SSA) if ssa is None else dict(ssa)
+        opts = thesis_ssa_at(rate_hz) if ssa is None else dict(ssa)
         filt = ssa_filter_runs(stacked, **opts) if opts else stacked
     else:
         filt = butterworth_filter_runs(stacked, hz, rate_hz)
@@ -78,7 +78,8 @@ def joint_targets(
     protocol : str, Protocol or ResolvedProtocol, optional
         Default: detected from the trial's labels (:func:`gaitlib.protocols.protocol.detect_protocol`).
     filter : {"ssa", "butterworth:HZ", "none"}
-        Marker filter (thesis: SSA, window 10, 2 components, 3 passes; see ``ssa``).
+        Marker filter (thesis: SSA, window 10 samples at 100 Hz — 0.1 s at any rate —, 2
+        components, 3 passes; see ``ssa``, whose window is in samples).
     lumbar_dz_m : float, optional
         HBM2 only (``trial_template`` builder): height of the lumbar joint J1 above the
         hip-centre midpoint along the pelvis w axis; default the de Leva lower-trunk length

@@ -31,6 +31,8 @@ from gaitlib.core.parallel import available_cores
 
 __all__ = [
     "THESIS_SSA",
+    "THESIS_SSA_WINDOW_S",
+    "thesis_ssa_at",
     "SSAResult",
     "SplineTrajectory",
     "central_second_difference",
@@ -43,7 +45,24 @@ __all__ = [
 
 #: SSA options of the thesis (Section 4.3.1): window L = 10, the two leading components, three
 #: passes in sequence; used on the markers and again on the independent coordinates (4.3.2).
+#: The window is in samples of the thesis's 100 Hz capture (Section 4.2: "twelve 100 Hz
+#: cameras"); at other rates :func:`thesis_ssa_at` keeps its span, :data:`THESIS_SSA_WINDOW_S`.
 THESIS_SSA = MappingProxyType({"window": 10, "n_components": 2, "passes": 3})
+
+#: Time span of the thesis's SSA window: L = 10 samples at 100 Hz.
+THESIS_SSA_WINDOW_S = 0.1
+
+
+def thesis_ssa_at(rate_hz: float) -> dict[str, int]:
+    """:data:`THESIS_SSA` for data sampled at ``rate_hz``: the window spans
+    :data:`THESIS_SSA_WINDOW_S` (10 samples at 100 Hz, 6 at 60 Hz, 12 at 120 Hz; at least 2).
+
+    A window fixed in samples filters a 60 Hz capture over 0.17 s instead of 0.1 s: on the
+    treadmill trial resampled to 60 Hz the joint moments then differ from the 100 Hz chain's by
+    up to 10 % of their range, against 2 % with the window kept at 0.1 s
+    (``tests/test_io.py``, issue 22)."""
+    window = max(2, int(round(THESIS_SSA_WINDOW_S * float(rate_hz))))
+    return {**THESIS_SSA, "window": window}
 
 
 def lowpass(x: np.ndarray, cutoff_hz: float, rate_hz: float, *, order: int = 4) -> np.ndarray:
