@@ -6,6 +6,7 @@ Each test stops before the inverse dynamics runs, so the whole file takes a few 
 from __future__ import annotations
 
 import subprocess
+from pathlib import Path
 from dataclasses import replace
 
 import numpy as np
@@ -507,3 +508,115 @@ def test_fetch_pip_timeout_is_one_line(tmp_path, monkeypatch, capsys):
     assert data.main() == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "took longer than 300 s" in err[0], err
+
+
+# --- real lab files as they come (issue 22): the real cause, named -----------------------
+
+def _empty_marker(label: str, how: str):
+    def edit(c):
+        j = list(c["parameters"]["POINT"]["LABELS"]["value"]).index(label)
+        if how == "zero":
+            c["data"]["points"][:3, j, :] = 0.0
+        else:  # Vicon's gap: a negative residual
+            c["data"]["points"][:3, j, :] = np.nan
+            c["data"]["meta_points"]["residuals"][0, j, :] = -1.0
+    return edit
+
+
+def test_all_zero_pelvis_marker_is_named_not_called_swapped(capsys, tmp_path, modified_c3d):
+    """LASIS written as (0, 0, 0) in every frame used to be taken as a position at the lab
+    origin and reported as "left markers are not on the left"; the message now names it."""
+    rc, err = _ida(capsys, modified_c3d(_empty_marker("LASIS", "zero")), tmp_path / "o")
+    assert rc == 2 and "LASIS is in the file but empty (no sample in the whole trial)" in err, err
+    assert "not on the left" not in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("how", ["zero", "gap"])
+def test_empty_heel_marker_is_named_not_no_plate_contact(capsys, tmp_path, modified_c3d, how):
+    """RHEE labelled but never seen: formerly "no force-plate contact of the right foot" (every
+    contact went to the left foot, the right foot's centre being NaN) — or, written as zeros, a
+    heel at the lab origin used silently; now the empty heel marker is named."""
+    rc, err = _ida(capsys, modified_c3d(_empty_marker("RHEE", how)), tmp_path / "o")
+    assert rc == 2 and "RHEE is in the file but empty" in err and "protocol hbm2 needs it" in err, err
+    assert "no force-plate contact" not in err
+
+
+def test_heel_marker_missing_during_every_stance_is_named(trial, modified_c3d):
+    """RHEE gapped over every contact of the right belt (plate 2): no contact could be given to
+    the right foot, and instead of "no force-plate contact of the right foot" the error names
+    the markers without data and the contacts; a gap over only some contacts is a warning."""
+    contacts = [c for c in events.plate_contacts(trial) if c.plate == 1]
+    frames = [(int(trial.analog_time_s[c.first] * 100) - trial.first_frame - 3,
+               int(trial.analog_time_s[c.last] * 100) - trial.first_frame + 3) for c in contacts]
+
+    def gap(spans):
+        def edit(c):
+            j = list(c["parameters"]["POINT"]["LABELS"]["value"]).index("RHEE")
+            for a, b in spans:
+                c["data"]["points"][:3, j, max(a, 0):b + 1] = np.nan
+        return edit
+
+    every = load_trial(modified_c3d(gap(frames), name="every.c3d"))
+    with pytest.raises(PlateAssignmentError, match=r"the right foot's heel/toe markers RHEE, RMT2 have no data during "
+                                                   rf"{len(contacts)} of the \d+ plate contacts \(plate 2 at"):
+        plate_assignment(every)
+    some = load_trial(modified_c3d(gap(frames[:2]), name="some.c3d"))
+    with pytest.warns(GaitlibWarning, match=r"right foot's heel/toe markers RHEE, RMT2 have no data during 2 plate"):
+        events.plate_contacts(some)
+
+
+def _no_processing(c):
+    del c["parameters"]["PROCESSING"]
+
+
+def test_file_without_processing_names_what_to_pass(capsys, tmp_path):
+    """The BTK Plug-in-Gait walk without its PROCESSING group: one line naming the options;
+    given them, the leg lengths pig_lower needs are measured on the markers (ASIS → knee →
+    malleolus, Plug-in-Gait's definition), said on stderr, within 1 % of the 920 mm the lab
+    measured (the file's own PROCESSING, an independent tape measurement)."""
+    import ezc3d
+
+    from gaitlib.io.data import btk_path
+
+    c = ezc3d.c3d(str(btk_path("PiG_Motion3_FF")))
+    _no_processing(c)
+    path = tmp_path / "no_processing.c3d"
+    c.write(str(path))
+    rc, err = _ida(capsys, path, tmp_path / "a")
+    assert rc == 2 and "has no PROCESSING group" in err and "pass --mass KG --height M" in err, err
+    rc, err = _ida(capsys, path, tmp_path / "b", "--mass", "74")
+    assert rc == 2 and "pass --height M" in err and "--mass" not in err.split("pass", 1)[1], err
+    rc = main(["ida", str(path), "--out", str(tmp_path / "c"), "--mass", "74", "--height", "1.76"])
+    lines = capsys.readouterr().err.splitlines()
+    assert rc == 0, lines
+    for side in "rl":
+        line = next(x for x in lines if x.startswith(f"leg_length_{side} "))
+        assert "measured on the markers" in line and f"PROCESSING:{side.upper()}LegLength" in line
+        value = float(line.split(" = ")[1].split(" m")[0])
+        assert value == pytest.approx(0.920, rel=0.01)
+
+
+def test_protocol_parameter_without_any_source_names_the_param_option(capsys, tmp_path):
+    """A protocol (a copy of pig_lower whose leg lengths have no marker measurement) on a file
+    without PROCESSING: the one-line error names every ``--param`` to pass."""
+    import ezc3d
+
+    from gaitlib.io.data import btk_path
+    from gaitlib.protocols.markersets import load_markerset
+
+    table = load_markerset("pig_lower")
+    src = (Path(__file__).resolve().parents[1] / "gaitlib" / "tables" / "markersets" / "pig_lower.toml").read_text()
+    for side in "RL":
+        src = src.replace(f', from_markers = ["dist({side}ASI, {side}KNE) + dist({side}KNE, {side}MMA)", '
+                          f'"dist({side}ASI, {side}KNE) + dist({side}KNE, {side}ANK)"]', "")
+    assert "from_markers = " not in src and table.params["leg_length_r"].from_markers
+    proto = tmp_path / "pig_lower_no_marker_leg.toml"
+    proto.write_text(src)
+    c = ezc3d.c3d(str(btk_path("PiG_Motion3_FF")))
+    _no_processing(c)
+    path = tmp_path / "no_processing.c3d"
+    c.write(str(path))
+    rc, err = _ida(capsys, path, tmp_path / "a", "--markerset", str(proto))
+    assert rc == 2 and "pass --mass KG --height M --param leg_length_l=VALUE --param leg_length_r=VALUE" in err, err
+    rc, err = _ida(capsys, path, tmp_path / "b", "--markerset", str(proto), "--mass", "74", "--height", "1.76")
+    assert rc == 2 and "needs leg_length_l, leg_length_r" in err and "--param leg_length_r=VALUE" in err, err

@@ -397,3 +397,24 @@ def test_thesis_marker_ids_are_accepted_as_labels(synthetic_walk, tmp_path):
     _, jc = C_markers.joint_targets(walk, protocol="thesis37", filter="none")
     for j in ms.joints:
         np.testing.assert_array_equal(jc_ids.joint(j), jc.joint(j))
+
+
+@pytest.mark.parametrize("name, rel", [("PiG_Motion3_FF", 0.007), ("fullbody_walk", 0.006), ("fullbody_curve", 0.013)])
+def test_leg_length_measured_on_the_markers_matches_the_labs(name, rel):
+    """Plug-in-Gait's leg length (ASIS to medial malleolus via the knee) measured on the markers
+    when PROCESSING lacks it, against the value the lab stored (its own measurement): within
+    0.6–1.3 %. Motion3_FF has no medial malleolus marker (lateral path), the pyc3dsample walks do."""
+    from gaitlib.io import data
+    from gaitlib.io.trial import load_trial
+    from gaitlib.protocols.protocol import resolve_protocol
+
+    trial = load_trial(data.btk_path(name) if name.startswith("PiG") else data.fullbody_trial_path(name))
+    r = resolve_protocol(trial)
+    values, sources = protocol_parameters(r, {}, height_m=1.7, mass_kg=70.0,
+                                          markers={m: trial.marker(lab) for m, lab in r.label_of.items()})
+    for side in "rl":
+        assert sources[f"leg_length_{side}"].startswith("markers:dist(")
+        lab_mm = trial.subject.processing[f"{side.upper()}LegLength"]
+        assert values[f"leg_length_{side}"] == pytest.approx(lab_mm * 1e-3, rel=rel)
+    with pytest.raises(MissingParametersError, match="leg_length_l"):
+        protocol_parameters(r, {}, height_m=1.7, mass_kg=70.0)  # without markers: no source

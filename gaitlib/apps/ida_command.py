@@ -135,6 +135,48 @@ def _commit_outputs(tmp: Path, out: Path) -> None:
     tmp.rmdir()
 
 
+def _unobtainable_parameters(trial, resolved, params: dict) -> tuple[str, ...]:
+    """The protocol parameters that neither the file, the options, the markers nor an
+    estimate from the body height can give (checked with a placeholder height and mass)."""
+    from gaitlib.body.subject import protocol_parameters
+    from gaitlib.protocols.joint_centres import MissingParametersError
+
+    if resolved.protocol.builder != "measured":
+        return ()
+    try:
+        protocol_parameters(resolved, trial.subject.processing, height_m=1.0, mass_kg=1.0, overrides=params,
+                            markers={mid: trial.marker(lab) for mid, lab in resolved.label_of.items()})
+    except MissingParametersError as exc:
+        return tuple(getattr(exc, "names", ()))
+    return ()
+
+
+def _report_parameters(trial, resolved, params: dict) -> None:
+    """Before computing: refuse in one line when protocol parameters have no value (naming the
+    ``--param`` to pass), and say on stderr which were measured on the markers."""
+    from gaitlib.body.subject import protocol_parameters
+    from gaitlib.protocols.joint_centres import MissingParametersError
+
+    if resolved.protocol.builder != "measured":
+        return
+    try:
+        values, sources = protocol_parameters(
+            resolved, trial.subject.processing, height_m=trial.subject.height_m, mass_kg=trial.subject.mass_kg,
+            overrides=params, path=str(trial.path),
+            markers={mid: trial.marker(lab) for mid, lab in resolved.label_of.items()})
+    except MissingParametersError as exc:
+        names = getattr(exc, "names", ())
+        raise ParameterError(f"{trial.path}: protocol {resolved.protocol.name} needs "
+                             f"{', '.join(names)}, which the file's PROCESSING group lacks: pass "
+                             f"{' '.join(f'--param {n}=VALUE' for n in names)} (SI units)") from None
+    measured = {n: src.split(":", 1)[1] for n, src in sources.items() if src.startswith("markers:")}
+    for name, expr in measured.items():
+        p = resolved.markerset.params[name]
+        where = f"no PROCESSING:{p.processing}" if p.processing else "not in the file"
+        print(f"{name} ({p.description}): {where}; measured on the markers, {expr} = {values[name]:.3f} m "
+              "(median over frames)", file=sys.stderr)
+
+
 def run_ida_command(args: argparse.Namespace) -> int:
     from gaitlib.io.checks import check_subject
     from gaitlib.kinetics.pipeline import run_ida
@@ -183,12 +225,22 @@ def run_ida_command(args: argparse.Namespace) -> int:
         trial = replace(trial, subject=subject)
     if subject.mass_kg is None or subject.height_m is None:
         raw = subject.processing
+        if not raw:  # no PROCESSING group at all: name everything the run needs at once
+            lacking = _unobtainable_parameters(trial, resolved, params)
+            extra = "".join(f" --param {n}=VALUE" for n in lacking)
+            rest = "" if resolved.protocol.builder != "measured" else \
+                f" (the other {resolved.protocol.name} parameters are measured on the markers or estimated)"
+            flags = " ".join(f for f, v in (("--mass KG", subject.mass_kg), ("--height M", subject.height_m)) if v is None)
+            print(f"gaitlib ida: {args.trial} has no PROCESSING group (no subject mass, height or "
+                  f"{resolved.protocol.name} measurements): pass {flags}{extra}{rest}", file=sys.stderr)
+            return 2
         what = " and ".join(
             f"{w} (PROCESSING:{key} is {raw[key]:g}, not a positive number)" if key in raw else w
             for w, v, key in (("mass", subject.mass_kg, "Bodymass"), ("height", subject.height_m, "Height"))
             if v is None)
         print(f"gaitlib ida: the C3D has no valid subject {what}; pass --mass KG --height M", file=sys.stderr)
         return 2
+    _report_parameters(trial, resolved, params)
     if not trial.events:
         detected = gevents.detect_events_hybrid(trial, feet=dict(resolved.feet))
         if not any(e.kind == "foot_strike" for e in detected):

@@ -336,7 +336,8 @@ def _rule_parameters(resolved: ResolvedProtocol, template: Trial, *, lumbar_dz_m
 
         mass = template.subject.mass_kg
         values, _ = protocol_parameters(resolved, template.subject.processing, height_m=height,
-                                        mass_kg=mass if mass else float("nan"), path=str(template.path))
+                                        mass_kg=mass if mass else float("nan"), path=str(template.path),
+                                        markers={mid: template.marker(lab) for mid, lab in resolved.label_of.items()})
     values["height_m"] = height
     return {**resolved.markerset.defaults(), **values}
 

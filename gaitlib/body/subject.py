@@ -98,25 +98,37 @@ def protocol_parameters(
     mass_kg: float,
     overrides: Mapping[str, float] | None = None,
     path: str = "<trial>",
+    markers: Mapping[str, np.ndarray] | None = None,
 ) -> tuple[dict[str, float], dict[str, str]]:
     """Values of the protocol's subject parameters and where each came from.
 
     Order: ``overrides`` (options), the C3D ``PROCESSING`` entry the table names (converted
-    from its ``processing_unit``), the table's ``default``, the table's cited ``estimate``
-    (an expression of other parameters and the body height). Built-ins ``height_m`` and
-    ``mass_kg`` are always supplied.
+    from its ``processing_unit``), the table's ``default``, the table's ``from_markers``
+    measurement on the trial's ``markers`` (the median over frames of the first alternative
+    whose markers are there, e.g. Plug-in-Gait's leg length, ASIS to medial malleolus via the
+    knee), the table's cited ``estimate`` (an expression of other parameters and the body
+    height; estimates that need other estimated parameters are evaluated after them).
+    Built-ins ``height_m`` and ``mass_kg`` are always supplied.
+
+    Parameters
+    ----------
+    markers : mapping, optional
+        Marker id → trajectory (n_frames, 3), m, for the ``from_markers`` measurements;
+        without it those parameters need PROCESSING, an option or an estimate.
 
     Returns
     -------
     values : dict
         Parameter → value (SI).
     sources : dict
-        Parameter → ``"option"``, ``"PROCESSING:<name>"``, ``"default"`` or ``"estimate"``.
+        Parameter → ``"option"``, ``"PROCESSING:<name>"``, ``"default"``, ``"markers:<expr>"``
+        or ``"estimate"``.
 
     Raises
     ------
     MissingParametersError
-        A needed parameter has none of these; the message names its PROCESSING entry.
+        A needed parameter has none of these; the message names its PROCESSING entry, and the
+        error's ``names`` lists the parameters.
     """
     ms = resolved.markerset
     overrides = dict(overrides or {})
@@ -135,22 +147,58 @@ def protocol_parameters(
             values[name], sources[name] = p.default, "default"
         else:
             pending.append(name)
+    still = []
+    for name in pending:
+        measured = _from_markers(ms.params[name], markers, values)
+        if measured is not None:
+            values[name], sources[name] = measured
+        else:
+            still.append(name)
+    pending = still
+    while pending:  # estimates in dependency order (an ASIS-trochanter estimate needs the leg length)
+        ready = [n for n in pending if ms.params[n].estimate
+                 and not (rule_symbols(parse_rule(n, ms.params[n].estimate)) - set(values))]
+        if not ready:
+            break
+        for name in ready:
+            out = evaluate_rules({name: ms.params[name].estimate}, {}, params={k: v for k, v in values.items()})
+            values[name], sources[name] = float(np.ravel(out[name])[0]), "estimate"
+        pending = [n for n in pending if n not in ready]
     missing = []
     for name in pending:
         p = ms.params[name]
         needs = sorted(rule_symbols(parse_rule(name, p.estimate)) - set(values)) if p.estimate else []
-        if not p.estimate or needs:
-            where = f"; C3D PROCESSING:{p.processing}" if p.processing else ""
-            also = f"; its estimate needs {', '.join(needs)}" if needs else ""
-            missing.append(f"{name} ({p.description}{where}{also})")
-            continue
-        out = evaluate_rules({name: p.estimate}, {}, params={k: v for k, v in values.items()})
-        values[name], sources[name] = float(np.ravel(out[name])[0]), "estimate"
+        where = f"; C3D PROCESSING:{p.processing}" if p.processing else ""
+        also = f"; its estimate needs {', '.join(needs)}" if needs else ""
+        missing.append(f"{name} ({p.description}{where}{also})")
     if missing:
-        raise MissingParametersError(f"{resolved.protocol.name} ({path})", missing)
+        err = MissingParametersError(f"{resolved.protocol.name} ({path})", missing)
+        # what to give: the parameters without an estimate, not those whose estimate only
+        # waits for them (an ASIS-trochanter distance follows from a given leg length)
+        err.names = tuple(n for n in pending if not ms.params[n].estimate
+                          or rule_symbols(parse_rule(n, ms.params[n].estimate)) - set(values) - set(pending))
+        raise err
     for b in BUILTIN_PARAMS:
         values.setdefault(b, np.nan)
     return values, sources
+
+
+def _from_markers(p, markers: Mapping[str, np.ndarray] | None, values: Mapping[str, float]) -> tuple[float, str] | None:
+    """A parameter measured on the markers: the first ``from_markers`` alternative whose
+    markers (and parameters) are all there, as the median over the frames where it is
+    defined, with its source ``"markers:<expr>"``; None when none applies."""
+    if not markers:
+        return None
+    for expr in p.from_markers:
+        syms = rule_symbols(parse_rule(p.name, expr))
+        if not all(s in markers or s in values for s in syms):
+            continue
+        out = evaluate_rules({p.name: expr}, {s: markers[s] for s in syms if s in markers},
+                             params={s: values[s] for s in syms if s in values and s not in markers})
+        series = np.ravel(np.asarray(out[p.name], dtype=float))
+        if np.isfinite(series).any():
+            return float(np.nanmedian(series)), f"markers:{expr}"
+    return None
 
 
 @dataclass(frozen=True)

@@ -39,13 +39,14 @@ during treadmill and overground walking using kinematic data. Gait & Posture 27(
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.signal import find_peaks
 
-from gaitlib.core.errors import EventError
+from gaitlib.core.errors import EventError, GaitlibWarning, PlateAssignmentError
 from gaitlib.io.c3d import contiguous_runs
 from gaitlib.io.trial import GaitEvent, Trial
 from gaitlib.motion.signal import lowpass
@@ -147,12 +148,21 @@ def plate_contacts(
 ) -> list[PlateContact]:
     """Contacts on every plate, each assigned to the foot whose centre (heel–toe midpoint)
     is nearest, on average, to the contact's centre of pressure. Gaps and contacts shorter
-    than ``min_contact_s`` are treated as noise and merged."""
+    than ``min_contact_s`` are treated as noise and merged.
+
+    Raises
+    ------
+    PlateAssignmentError
+        A foot gets no contact because its heel/toe markers have no sample during the
+        contacts (a gap over every stance): the message names those markers, the real cause,
+        rather than leaving "no force-plate contact of that foot" to be reported later.
+    """
     if not trial.plates:
         raise EventError(f"{trial.path}: the trial has no force plates")
     t_an = trial.analog_time_s
-    feet = feet or foot_markers(trial)
-    feet = {s: _foot_centre(trial, s, feet) for s in SIDES}
+    feet_labels = dict(feet or foot_markers(trial))
+    feet = {s: _foot_centre(trial, s, feet_labels) for s in SIDES}
+    blind: dict[str, list[str]] = {s: [] for s in SIDES}
     min_len = int(round(min_contact_s * trial.analog_rate_hz))
     out = []
     for plate in trial.plates:
@@ -166,13 +176,32 @@ def plate_contacts(
             frames = np.clip(np.round(t_an[a:b + 1] * trial.marker_rate_hz).astype(int)
                              - trial.first_frame, 0, trial.n_frames - 1)
             mean_cop = np.nanmean(cop[a:b + 1, :2], axis=0)
-            dist = {s: np.nanmean(np.linalg.norm(feet[s][frames, :2] - mean_cop, axis=1)) for s in SIDES}
+            for s in SIDES:
+                if not np.isfinite(feet[s][frames]).all(axis=1).any():
+                    blind[s].append(f"plate {plate.index + 1} at {t_an[a]:.2f} s")
+            dist = {}
+            for s in SIDES:
+                d = np.linalg.norm(feet[s][frames, :2] - mean_cop, axis=1)
+                dist[s] = float(d[np.isfinite(d)].mean()) if np.isfinite(d).any() else np.nan
             side = min(dist, key=dist.get)
             inside = {s: _inside_fraction(plate, feet[s][frames]) for s in SIDES}
             other = "left" if side == "right" else "right"
             if inside[side] < 0.5 <= inside[other]:  # the COP points at a foot that is not on the plate
                 side = other
             out.append(PlateContact(plate=plate.index, first=a, last=b, side=side))
+    for s in SIDES:
+        if not blind[s]:
+            continue
+        heel, toe = feet_labels[s]
+        where = f"{', '.join(blind[s][:4])}{' …' if len(blind[s]) > 4 else ''}"
+        if not any(c.side == s for c in out):
+            raise PlateAssignmentError(
+                f"{trial.path}: the {s} foot's heel/toe markers {heel}, {toe} have no data during "
+                f"{len(blind[s])} of the {len(out)} plate contacts ({where}), so no contact can be given to "
+                f"the {s} foot; fill those marker gaps, or use STA / ignore the plates")
+        warnings.warn(f"{trial.path}: the {s} foot's heel/toe markers {heel}, {toe} have no data during "
+                      f"{len(blind[s])} plate contact(s) ({where}); the foot those contacts were given to "
+                      "could not be checked against the markers", GaitlibWarning, stacklevel=2)
     return out
 
 

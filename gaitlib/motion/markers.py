@@ -95,8 +95,8 @@ def joint_targets(
     """
     resolved = protocol if isinstance(protocol, ResolvedProtocol) else resolve_protocol(trial, protocol)
     ms = resolved.markerset
-    markers = {mid: trial.marker(lab) for mid, lab in resolved.label_of.items()}
-    markers = filter_markers(markers, filter=filter, rate_hz=trial.marker_rate_hz, ssa=ssa)
+    raw = {mid: trial.marker(lab) for mid, lab in resolved.label_of.items()}
+    markers = filter_markers(raw, filter=filter, rate_hz=trial.marker_rate_hz, ssa=ssa)
     height = trial.subject.require_height() if height_m is None else float(height_m)
     if resolved.protocol.builder == "trial_template":
         if lumbar_dz_m is None:
@@ -108,7 +108,7 @@ def joint_targets(
         mass = trial.subject.mass_kg if mass_kg is None else float(mass_kg)
         values, _ = protocol_parameters(resolved, trial.subject.processing, height_m=height,
                                         mass_kg=mass if mass else float("nan"), overrides=params,
-                                        path=str(trial.path))
+                                        path=str(trial.path), markers=raw)
     values["height_m"] = height
     jc = joint_centres(ms, markers, params={**values, **dict(params or {})})
     spec = resolved.protocol.targets()

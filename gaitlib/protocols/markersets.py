@@ -233,6 +233,10 @@ class Parameter:
 
     ``processing`` names the C3D ``PROCESSING`` entry that holds it (e.g. Plug-in-Gait's
     ``RKneeWidth``) and ``processing_unit`` its unit there (``"mm"`` or ``"m"``).
+    ``from_markers`` are rule expressions (alternatives, first whose markers the file has)
+    that measure it on the trial's markers, the median over frames (e.g. Plug-in-Gait's leg
+    length, ASIS to medial malleolus via the knee); ``estimate`` is a cited regression on other
+    parameters and the body height.
     """
 
     name: str
@@ -243,6 +247,7 @@ class Parameter:
     processing: str | None = None
     processing_unit: str = "mm"
     estimate: str | None = None
+    from_markers: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -345,7 +350,8 @@ class MarkerSet:
                          None if d.get("example") is None else float(d["example"]),
                          None if d.get("processing") is None else str(d["processing"]),
                          str(d.get("processing_unit", "mm")),
-                         None if d.get("estimate") is None else str(d["estimate"]))
+                         None if d.get("estimate") is None else str(d["estimate"]),
+                         tuple(str(e) for e in d.get("from_markers", ())))
             for p, d in data.get("params", {}).items()
         }
         joints = {
@@ -412,6 +418,12 @@ class MarkerSet:
                                  - set(params) - set(BUILTIN_PARAMS))
                 if unknown:
                     raise RuleError(p.name, f"estimate {p.estimate!r} uses {', '.join(unknown)}, not parameters ({source})")
+            for k, expr in enumerate(p.from_markers):
+                unknown = sorted(rule_symbols(parse_rule(f"{p.name} (from markers)", expr))
+                                 - set(markers) - set(params) - set(BUILTIN_PARAMS))
+                if unknown:
+                    raise RuleError(p.name, f"from_markers {expr!r} uses {', '.join(unknown)}, not markers or "
+                                            f"parameters ({source})")
         _check_acyclic(trees)
         _check_acyclic({**trees, **fallbacks})
 
