@@ -5,7 +5,7 @@ Modules: :mod:`~gaitlib.io.c3d` (the file itself: parameters, rates, units),
 :mod:`~gaitlib.io.forceplates` (plate types 1–4 → wrench on the subject),
 :mod:`~gaitlib.io.checks` (human ranges, plate sanity), :mod:`~gaitlib.io.trial`
 (:func:`load_trial` → :class:`Trial`), :mod:`~gaitlib.io.data` (checksummed download of the
-book's trials). The reader's public names are re-exported here (``from gaitlib.io import
+book's trials, verification of the vendored BTK walks). The reader's public names are re-exported here (``from gaitlib.io import
 load_trial``).
 
 May import: :mod:`gaitlib.core`, :mod:`gaitlib.protocols` (the pelvis markers that give the

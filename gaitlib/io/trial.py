@@ -141,7 +141,8 @@ class Trial:
     ----------
     path : Path
     labels : tuple of str
-        Physical marker labels, in file order.
+        Physical marker labels with data, in file order (subject prefix stripped; model
+        outputs, unlabelled ``*N`` trajectories and labels empty for the whole trial left out).
     markers_m : ndarray, shape (n_frames, n_markers, 3)
     marker_rate_hz : float
     first_frame : int
@@ -614,8 +615,9 @@ def load_trial(
     if prefix:
         labels_all = [lab[len(prefix):] if lab.startswith(prefix) else lab for lab in labels_all]
     points = np.asarray(c3d["data"]["points"][:3], dtype=float).transpose(2, 1, 0)  # (n, m, 3)
-    if points.shape[1] != len(labels_all):
-        raise C3DReadError(f"{path}: {points.shape[1]} points but {len(labels_all)} POINT:LABELS")
+    if len(labels_all) < points.shape[1]:
+        raise C3DReadError(f"{path}: {points.shape[1]} points but only {len(labels_all)} POINT:LABELS")
+    labels_all = labels_all[:points.shape[1]]  # labels beyond POINT:USED name no stored point
     first_frame = int(c3d["header"]["points"]["first_frame"])
     physical, output_kinds = _split_point_labels(labels_all, params, prefix)
 
