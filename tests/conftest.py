@@ -111,3 +111,84 @@ def dask_client():
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
         with distributed.Client(cluster, set_as_default=False) as client:
             yield client
+
+
+def patch_c3d_parameter(path: Path, group: str, name: str, values) -> None:
+    """Overwrite the values of an existing parameter of a C3D file in place (same type and
+    number of values), walking the parameter section as the C3D User Guide lays it out: from
+    the block named by header byte 1, records of [name length (int8, < 0 = locked), id (int8,
+    < 0 = group), name, offset to the next record (int16)] then, for a parameter, [type (int8:
+    -1 char, 1 byte, 2 int16, 4 float32), number of dimensions, dimensions (uint8), data].
+    Used where ezc3d's writer cannot set a parameter (it writes ``ANALOG:OFFSET`` as zeros)."""
+    import struct
+
+    buf = bytearray(Path(path).read_bytes())
+    if buf[512 * (buf[0] - 1) + 3] != 84:
+        raise ValueError(f"{path}: only Intel C3D files are patched")
+    pos = 512 * (buf[0] - 1) + 4
+    groups, params = {}, {}
+    while True:
+        n_chars = abs(struct.unpack_from("<b", buf, pos)[0])
+        gid = struct.unpack_from("<b", buf, pos + 1)[0]
+        if n_chars == 0:
+            break
+        label = buf[pos + 2:pos + 2 + n_chars].decode("ascii").upper()
+        nxt = struct.unpack_from("<h", buf, pos + 2 + n_chars)[0]
+        body = pos + 4 + n_chars
+        if gid < 0:
+            groups[-gid] = label
+        else:
+            params[(gid, label)] = body
+        if nxt == 0:
+            break
+        pos = pos + 2 + n_chars + nxt
+    gid = next(k for k, v in groups.items() if v == group.upper())
+    body = params[(gid, name.upper())]
+    ptype, ndims = struct.unpack_from("<bB", buf, body)
+    dims = buf[body + 2:body + 2 + ndims]
+    count = int(np.prod(list(dims))) if ndims else 1
+    fmt = {1: "b", 2: "h", 4: "f"}[ptype]
+    vals = np.asarray(values).ravel(order="F")
+    if vals.size != count:
+        raise ValueError(f"{group}:{name} holds {count} values, {vals.size} given")
+    struct.pack_into("<" + fmt * count, buf, body + 2 + ndims,
+                     *[float(v) if fmt == "f" else int(v) for v in vals])
+    Path(path).write_bytes(bytes(buf))
+
+
+def resample_c3d(src: Path, dst: Path, rate_hz: float, analog_rate_hz: float) -> Path:
+    """A copy of a real C3D resampled to another point rate (and an analog rate that is a whole
+    multiple of it, as the C3D format needs): every point linearly interpolated at the new
+    frame times (a sample next to a gap stays a gap), every analog channel at the new sample
+    times, the first frame the first new instant within the original; events keep their times."""
+    import ezc3d
+
+    c = ezc3d.c3d(str(src))
+    p = c["parameters"]
+    r0, a0 = float(p["POINT"]["RATE"]["value"][0]), float(p["ANALOG"]["RATE"]["value"][0])
+    f0 = int(c["header"]["points"]["first_frame"])
+    pts = c["data"]["points"]
+    n = pts.shape[2]
+    t = (f0 + np.arange(n)) / r0
+    k0, k1 = int(np.ceil(t[0] * rate_hz - 1e-9)), int(np.floor(t[-1] * rate_hz + 1e-9))
+    tn = np.arange(k0, k1 + 1) / rate_hz
+    near = np.clip(np.round((tn - t[0]) * r0).astype(int), 0, n - 1)
+    new = np.ones((4, pts.shape[1], len(tn)))
+    for j in range(pts.shape[1]):
+        ok = np.isfinite(pts[:3, j]).all(axis=0)
+        for i in range(3):
+            y = np.interp(tn, t[ok], pts[i, j, ok]) if ok.sum() >= 2 else np.full(len(tn), np.nan)
+            y[~ok[near]] = np.nan
+            new[i, j] = y
+    an = c["data"]["analogs"][0]
+    ta = f0 / r0 + np.arange(an.shape[1]) / a0
+    per_frame = int(round(analog_rate_hz / rate_hz))
+    tna = tn[0] + np.arange(len(tn) * per_frame) / analog_rate_hz
+    c["data"]["points"] = new
+    c["data"]["analogs"] = np.array([np.interp(tna, ta, ch) for ch in an])[None]
+    del c["data"]["meta_points"]
+    p["POINT"]["RATE"]["value"] = np.array([float(rate_hz)])
+    p["ANALOG"]["RATE"]["value"] = np.array([float(analog_rate_hz)])
+    c["header"]["points"]["first_frame"] = k0
+    c.write(str(dst))
+    return dst

@@ -19,11 +19,11 @@ from gaitlib.body.anthropometry import trial_geometry
 from gaitlib.core.errors import ParameterError
 from gaitlib.io.trial import Trial
 from gaitlib.motion.signal import (
-    THESIS_SSA,
     butterworth_filter_columns,
     butterworth_filter_runs,
     residual_analysis,
     ssa_filter_runs,
+    thesis_ssa_at,
 )
 from gaitlib.protocols.joint_centres import JointCentres, joint_centres
 from gaitlib.protocols.protocol import Protocol, ResolvedProtocol, resolve_protocol
@@ -110,7 +110,7 @@ def filter_markers(markers: Mapping[str, np.ndarray], *, filter: str | None, rat
         cut = marker_cutoffs(markers, rate_hz=rate_hz) if cutoffs_hz is None else cutoffs_hz
         filt = butterworth_filter_columns(stacked, np.stack([np.asarray(cut[k], float) for k in markers]), rate_hz)
     elif kind == "ssa":
-        opts = dict(THESIS_SSA) if ssa is None else dict(ssa)
+        opts = thesis_ssa_at(rate_hz) if ssa is None else dict(ssa)
         filt = ssa_filter_runs(stacked, **opts) if opts else stacked
     else:
         filt = butterworth_filter_runs(stacked, hz, rate_hz)
@@ -136,9 +136,10 @@ def joint_targets(
     protocol : str, Protocol or ResolvedProtocol, optional
         Default: detected from the trial's labels (:func:`gaitlib.protocols.protocol.detect_protocol`).
     filter : {"ssa", "butterworth:HZ", "auto", "none"}
-        Marker filter (thesis: SSA, window 10, 2 components, 3 passes; see ``ssa``); with
-        ``"auto"`` the cut-offs chosen per marker coordinate (:func:`marker_cutoffs`) are kept
-        in the targets' ``filter_cutoffs_hz``, keyed by the file's marker labels.
+        Marker filter (thesis: SSA, window 10 samples at 100 Hz — 0.1 s at any rate —, 2
+        components, 3 passes; see ``ssa``, whose window is in samples); with ``"auto"`` the
+        cut-offs chosen per marker coordinate (:func:`marker_cutoffs`) are kept in the targets'
+        ``filter_cutoffs_hz``, keyed by the file's marker labels.
     lumbar_dz_m : float, optional
         HBM2 only (``trial_template`` builder): height of the lumbar joint J1 above the
         hip-centre midpoint along the pelvis w axis; default the de Leva lower-trunk length
@@ -154,11 +155,11 @@ def joint_targets(
     """
     resolved = protocol if isinstance(protocol, ResolvedProtocol) else resolve_protocol(trial, protocol)
     ms = resolved.markerset
-    markers = {mid: trial.marker(lab) for mid, lab in resolved.label_of.items()}
+    raw = {mid: trial.marker(lab) for mid, lab in resolved.label_of.items()}
     cutoffs = None
     if parse_filter(filter)[0] == "auto":
-        cutoffs = marker_cutoffs(markers, rate_hz=trial.marker_rate_hz)
-    markers = filter_markers(markers, filter=filter, rate_hz=trial.marker_rate_hz, ssa=ssa, cutoffs_hz=cutoffs)
+        cutoffs = marker_cutoffs(raw, rate_hz=trial.marker_rate_hz)
+    markers = filter_markers(raw, filter=filter, rate_hz=trial.marker_rate_hz, ssa=ssa, cutoffs_hz=cutoffs)
     height = trial.subject.require_height() if height_m is None else float(height_m)
     if resolved.protocol.builder == "trial_template":
         if lumbar_dz_m is None:
@@ -170,7 +171,7 @@ def joint_targets(
         mass = trial.subject.mass_kg if mass_kg is None else float(mass_kg)
         values, _ = protocol_parameters(resolved, trial.subject.processing, height_m=height,
                                         mass_kg=mass if mass else float("nan"), overrides=params,
-                                        path=str(trial.path))
+                                        path=str(trial.path), markers=raw)
     values["height_m"] = height
     jc = joint_centres(ms, markers, params={**values, **dict(params or {})})
     spec = resolved.protocol.targets()

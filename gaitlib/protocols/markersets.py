@@ -233,6 +233,10 @@ class Parameter:
 
     ``processing`` names the C3D ``PROCESSING`` entry that holds it (e.g. Plug-in-Gait's
     ``RKneeWidth``) and ``processing_unit`` its unit there (``"mm"`` or ``"m"``).
+    ``from_markers`` are rule expressions (alternatives, first whose markers the file has)
+    that measure it on the trial's markers, the median over frames (e.g. Plug-in-Gait's leg
+    length, ASIS to medial malleolus via the knee); ``estimate`` is a cited regression on other
+    parameters and the body height.
     """
 
     name: str
@@ -243,6 +247,7 @@ class Parameter:
     processing: str | None = None
     processing_unit: str = "mm"
     estimate: str | None = None
+    from_markers: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -345,7 +350,8 @@ class MarkerSet:
                          None if d.get("example") is None else float(d["example"]),
                          None if d.get("processing") is None else str(d["processing"]),
                          str(d.get("processing_unit", "mm")),
-                         None if d.get("estimate") is None else str(d["estimate"]))
+                         None if d.get("estimate") is None else str(d["estimate"]),
+                         tuple(str(e) for e in d.get("from_markers", ())))
             for p, d in data.get("params", {}).items()
         }
         joints = {
@@ -374,9 +380,9 @@ class MarkerSet:
                 if n in kinds:
                     raise MarkerSetError(f"{source}: {n!r} is both {kinds[n]} and {kind}")
                 kinds[n] = kind
-        labels = [n for m in markers.values() for n in m.names]
+        labels = [n.casefold() for m in markers.values() for n in m.names]
         if len(set(labels)) != len(labels):
-            raise MarkerSetError(f"{source}: duplicate marker labels or aliases")
+            raise MarkerSetError(f"{source}: duplicate marker labels or aliases (compared case-insensitively)")
         for m in markers.values():
             if m.label != m.id and m.label in kinds:
                 raise MarkerSetError(f"{source}: label {m.label!r} of marker {m.id} clashes with a symbol")
@@ -412,6 +418,12 @@ class MarkerSet:
                                  - set(params) - set(BUILTIN_PARAMS))
                 if unknown:
                     raise RuleError(p.name, f"estimate {p.estimate!r} uses {', '.join(unknown)}, not parameters ({source})")
+            for k, expr in enumerate(p.from_markers):
+                unknown = sorted(rule_symbols(parse_rule(f"{p.name} (from markers)", expr))
+                                 - set(markers) - set(params) - set(BUILTIN_PARAMS))
+                if unknown:
+                    raise RuleError(p.name, f"from_markers {expr!r} uses {', '.join(unknown)}, not markers or "
+                                            f"parameters ({source})")
         _check_acyclic(trees)
         _check_acyclic({**trees, **fallbacks})
 
@@ -457,24 +469,41 @@ class MarkerSet:
 
     # ------------------------------------------------------------------ helpers
     def marker_id(self, key: str) -> str:
-        """Marker id for an id, a C3D label or an alias; raises ``KeyError`` if unknown."""
+        """Marker id for an id, a C3D label or an alias (compared case-insensitively, as
+        :meth:`resolve_labels`); raises ``KeyError`` if unknown."""
         if key in self.markers:
             return key
         for m in self.markers.values():
             if key in m.names:
                 return m.id
+        for m in self.markers.values():
+            if key.casefold() in (n.casefold() for n in m.names):
+                return m.id
         raise KeyError(f"marker set {self.name!r} has no marker {key!r}")
 
     def resolve_labels(self, labels: Iterable[str]) -> dict[str, str]:
         """Marker id → the label it has in a file with these ``labels`` (label, else the
-        first alias present); markers absent from the file are left out."""
+        first alias present); markers absent from the file are left out.
+
+        Labels are compared case-insensitively (``lasi`` is ``LASI``: some writers and
+        hand-edited files use lower case), an exact match first: a file holding both
+        spellings gets the one the table names."""
+        labels = list(labels)
         present = set(labels)
+        folded: dict[str, str] = {}
+        for lab in labels:
+            folded.setdefault(lab.casefold(), lab)
         out = {}
         for m in self.markers.values():
             for n in m.names:
                 if n in present:
                     out[m.id] = n
                     break
+            else:
+                for n in m.names:
+                    if n.casefold() in folded:
+                        out[m.id] = folded[n.casefold()]
+                        break
         return out
 
     def for_markers(self, present_ids: Iterable[str]) -> "MarkerSet":
