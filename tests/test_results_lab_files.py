@@ -22,13 +22,16 @@ def runs():
 
 @pytest.mark.parametrize("stem", WALKS)
 def test_plate_driven_moments_agree_with_plug_in_gait(runs, stem):
-    """In plate-driven single support: r ≥ 0.95 and RMSE ≤ 0.10 N·m/kg at hip, knee, ankle;
-    CFP on the same frames is far off (it puts G̃ on the stance foot)."""
+    """In plate-driven single support, against PiG's stored moments passed through our filter
+    (like for like): r ≥ 0.95 and RMSE ≤ 0.10 N·m/kg at hip, knee, ankle; as stored, RMSE ≤
+    0.10 N·m/kg still; CFP on the same frames is far off (it puts G̃ on the stance foot)."""
     run = runs[stem]
-    for joint, v in run.agreement["plates"].items():
+    for joint, v in run.agreement["filtered"]["plates"].items():
         assert v["n_frames"] > 50, (joint, v)
         assert v["r"] >= 0.95 and v["rmse_Nm_per_kg"] <= 0.10, (stem, joint, v)
-    assert max(v["rmse_Nm_per_kg"] for v in run.agreement["cfp"].values()) > 0.2
+    for joint, v in run.agreement["as_stored"]["plates"].items():
+        assert v["rmse_Nm_per_kg"] <= 0.10, (stem, joint, v)
+    assert max(v["rmse_Nm_per_kg"] for v in run.agreement["filtered"]["cfp"].values()) > 0.2
 
 
 @pytest.mark.parametrize("stem", WALKS)
@@ -62,9 +65,10 @@ def test_results_reproduced(runs):
         c = committed[stem]
         assert c["protocol"] == run.res.protocol.protocol.name
         assert c["sources"] == run.res.sharing["plates"].source_counts()
-        for method, by_joint in run.agreement.items():
-            for joint, v in by_joint.items():
-                for k in ("r", "rmse_Nm_per_kg"):
-                    assert rounded(v[k]) == pytest.approx(c["agreement"][method][joint][k], rel=1e-8)
+        for variant, by_method in run.agreement.items():
+            for method, by_joint in by_method.items():
+                for joint, v in by_joint.items():
+                    for k in ("r", "rmse_Nm_per_kg"):
+                        assert rounded(v[k]) == pytest.approx(c["agreement"][variant][method][joint][k], rel=1e-8)
         assert rounded(run.residual.force_rms_pct_bw) == pytest.approx(c["dynamic_residual"]["force_rms_pct_bw"],
                                                                       rel=1e-8)

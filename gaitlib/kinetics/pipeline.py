@@ -218,7 +218,9 @@ def run_ida(
         foot's support area (:func:`~gaitlib.kinetics.sharing.foot_supports`, :func:`~gaitlib.kinetics.sharing.clamp_to_support`);
         the moved feet no longer add up to G̃ exactly (:meth:`SharingResult.residual`, the root
         entries of the torques). Default True; the thesis's STA (Eq. 4.12–4.13) has no such
-        clamp: ``False`` reproduces it. CFP and CFP1 are never clamped.
+        clamp: ``False`` reproduces it. CFP and CFP1 are never clamped; of the plate-driven
+        method only the frames whose wrench comes from the kinematics (sources ``cfp`` and
+        ``sta``) are, never a measured plate.
     """
     trial = lowpass_plates(trial, plate_filter_hz)                        # kinetics: optional plate low-pass
     has_plates = check_plates_for(trial, methods)                       # kinetics: plate methods need plates

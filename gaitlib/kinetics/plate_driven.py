@@ -56,6 +56,8 @@ __all__ = [
     "CONTACT_THRESHOLD_MIN_N",
     "NOISE_SIGMAS",
     "DynamicResidual",
+    "ON_PLATE_MARGIN_M",
+    "SINGLE_SUPPORT_SHARE",
     "SOURCES",
     "FootOnPlates",
     "PlateDrivenResult",
@@ -104,33 +106,47 @@ def _inside(plate: ForcePlate, points_m: np.ndarray, margin_m: float = 0.0) -> n
         return (np.abs(local[:, 0]) <= half[0] + margin_m) & (np.abs(local[:, 1]) <= half[1] + margin_m)
 
 
+#: How far a heel or toe marker's ground projection may lie outside a plate's surface for the
+#: foot to count as standing on that plate: the markers sit on the heel's back and on the
+#: metatarsal heads, a few cm inside the sole's outline (the toes reach beyond the toe marker).
+ON_PLATE_MARGIN_M = 0.05
+#: A single support is plate-driven only if the plates under the stance foot carry at least this
+#: share of G̃'s vertical force (median over the phase): a foot partly on a plate carries
+#: 0.40–0.75 of it on real walks, a foot wholly on it 0.9–1.0 (the dynamic residual).
+SINGLE_SUPPORT_SHARE = 0.8
+
+
 @dataclass(frozen=True)
 class FootOnPlates:
     """Per marker frame, which plates each foot touches.
 
-    ``whole[side]`` (n,) bool: heel and toe both on plate surfaces; ``plates[side]`` (n, n_plates)
-    bool: the plate under the heel or the toe; ``partial[side]`` (n,) bool: one of them on a
-    plate and the other off every plate.
+    ``whole[side]`` (n,) bool: heel and toe both on plate surfaces (within
+    :data:`ON_PLATE_MARGIN_M`); ``plates[side]`` (n, n_plates) bool: the plates under the heel or
+    the toe (same margin); ``over[side]`` (n, n_plates) bool: the plates right under the heel or
+    the toe (no margin: where this foot may load another foot's plate); ``partial[side]`` (n,)
+    bool: one of heel and toe on a plate, the other off every plate.
     """
 
     whole: dict[str, np.ndarray]
     plates: dict[str, np.ndarray]
     partial: dict[str, np.ndarray]
+    over: dict[str, np.ndarray]
 
 
 def feet_on_plates(trial: Trial, feet: Mapping[str, tuple[str, str]]) -> FootOnPlates:
     """Which plates the heel and toe markers of each foot (``feet``: ``{side: (heel label, toe
     label)}``, the protocol's ``[feet]`` table) stand on, frame by frame."""
-    whole, plates, partial = {}, {}, {}
+    whole, plates, partial, over = {}, {}, {}, {}
     for side in SIDES:
         heel_label, toe_label = feet[side]
         heel, toe = trial.marker(heel_label), trial.marker(toe_label)
-        on_heel = np.column_stack([_inside(p, heel) for p in trial.plates])
-        on_toe = np.column_stack([_inside(p, toe) for p in trial.plates])
+        on_heel = np.column_stack([_inside(p, heel, ON_PLATE_MARGIN_M) for p in trial.plates])
+        on_toe = np.column_stack([_inside(p, toe, ON_PLATE_MARGIN_M) for p in trial.plates])
         whole[side] = on_heel.any(axis=1) & on_toe.any(axis=1)
         plates[side] = on_heel | on_toe
         partial[side] = on_heel.any(axis=1) ^ on_toe.any(axis=1)
-    return FootOnPlates(whole, plates, partial)
+        over[side] = np.column_stack([_inside(p, heel) | _inside(p, toe) for p in trial.plates])
+    return FootOnPlates(whole, plates, partial, over)
 
 
 @dataclass(frozen=True)
@@ -231,17 +247,37 @@ def share_by_plates(
     for s in SIDES:
         F, M = zeros.copy(), zeros.copy()
         for k, w in enumerate(measured):
-            sel = on.plates[s][:, k]
+            sel = on.over[s][:, k] | (on.plates[s][:, k] & ~on.over[s].any(axis=1))
             F[sel] += w.force_N[sel]
             M[sel] += w.moment_Nm[sel]
         under[s] = (F, M)
     driven = {}
     for s in SIDES:
         o = "left" if s == "right" else "right"
-        other_may_load = on.plates[o] & ~swing[o][:, None]
-        alone = ~(on.plates[s] & other_may_load).any(axis=1)
+        other_may_load = on.over[o] & ~swing[o][:, None]
+        alone = ~(on.over[s] & other_may_load).any(axis=1)
         loaded = under[s][0][:, 2] > 0.0
         driven[s] = on.whole[s] & alone & ~shared_plate & (loaded | ~stance[s])
+    # single supports: the plates under the stance foot weigh it (a foot wholly on them carries
+    # G̃'s vertical force, a foot partly on them clearly less), whatever the markers' outline says
+    single_share = []
+    for ph in phases:
+        if ph.kind != "single":
+            continue
+        m = (t >= ph.start_s) & (t <= ph.end_s)
+        s = ph.stance
+        touching = m & on.plates[s].any(axis=1) & ~shared_plate
+        if not touching.any():
+            continue
+        fz = under[s][0][touching, 2]
+        gz = total.force_N[touching, 2]
+        share = float(np.nanmedian(fz / np.where(gz > 0, gz, np.nan))) if (gz > 0).any() else float("nan")
+        single_share.append((ph, share))
+        loaded = under[s][0][:, 2] > 0.0
+        if np.isfinite(share) and share >= SINGLE_SUPPORT_SHARE:
+            driven[s] = np.where(touching, loaded, driven[s])
+        else:
+            driven[s] = np.where(m, False, driven[s])
     wrench = {s: Wrench(np.full((n, 3), np.nan), np.full((n, 3), np.nan), point) for s in SIDES}
     source = {s: np.full(n, "none", dtype=object) for s in SIDES}
     for s in SIDES:
@@ -285,7 +321,7 @@ def share_by_plates(
             source[side][need] = "sta"
         shared.append(ph)
 
-    partly = {s: on.partial[s] & stance[s] & ~driven[s] for s in SIDES}
+    partly = {s: on.plates[s].any(axis=1) & stance[s] & ~driven[s] & ~shared_plate for s in SIDES}
     _warn_partly_on_plate(trial, t, partly)
     ground_on_plates = np.ones(n, dtype=bool)
     for s in SIDES:

@@ -631,8 +631,31 @@ def supports_for_methods(trial: Trial, protocol: ResolvedProtocol, t_s: np.ndarr
         return None
 
 
+#: Per-frame sources of the plate-driven method whose wrenches come from the kinematics (G̃).
+KINEMATIC_SOURCES = ("cfp", "sta")
+
+
 def clamp_methods(sharing: dict[str, SharingResult], support: dict[str, FootSupport] | None) -> dict[str, SharingResult]:
-    """The STA results of ``sharing`` clamped to ``support`` (None: all unchanged)."""
+    """The STA results of ``sharing`` clamped to ``support`` (None: all unchanged), and the
+    kinematics-derived frames of a result that records a per-frame ``source`` (the plate-driven
+    method: frames ``cfp`` and ``sta``; its measured ``plate`` frames are never moved)."""
     if support is None:
         return sharing
-    return {m: clamp_to_support(sh, support) if m in DERIVED_METHODS else sh for m, sh in sharing.items()}
+    out = {}
+    for m, sh in sharing.items():
+        source = getattr(sh, "source", None)
+        if m in DERIVED_METHODS:
+            out[m] = clamp_to_support(sh, support)
+        elif source:
+            clamped = clamp_to_support(sh, support)
+            feet, flags = {}, {}
+            for side, w in sh.feet.items():
+                mask = np.isin(source[side], KINEMATIC_SOURCES)
+                c = clamped.feet[side]
+                feet[side] = Wrench(np.where(mask[:, None], c.force_N, w.force_N),
+                                    np.where(mask[:, None], c.moment_Nm, w.moment_Nm), w.point_m)
+                flags[side] = clamped.cop_clamped[side] & mask
+            out[m] = replace(sh, feet=feet, cop_clamped=flags)
+        else:
+            out[m] = sh
+    return out

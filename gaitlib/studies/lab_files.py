@@ -65,14 +65,14 @@ def run_lab_file(path: str | Path, *, name: str | None = None) -> LabFileRun:
     )
 
 
-def agreement_rows(runs: list[LabFileRun]) -> list[dict]:
-    """One row per file, method and joint: r and RMSE (N·m/kg) against Plug-in-Gait."""
+def agreement_rows(runs: list[LabFileRun], *, variant: str = "filtered") -> list[dict]:
+    """One row per file, method and joint: r and RMSE (N·m/kg) against Plug-in-Gait
+    (``variant``: ``"filtered"`` like ours, or ``"as_stored"``)."""
     rows = []
     for run in runs:
-        for method, by_joint in run.agreement.items():
+        for method, by_joint in run.agreement[variant].items():
             for joint, v in by_joint.items():
                 rows.append({"file": run.name, "method": method, "joint": joint, "r": v["r"],
                              "RMSE_Nm_per_kg": v["rmse_Nm_per_kg"], "bias_Nm_per_kg": v["mean_difference_Nm_per_kg"],
                              "frames": v["n_frames"]})
     return rows
-

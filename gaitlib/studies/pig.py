@@ -386,24 +386,30 @@ def lab_file_agreement(res: TrialIDA, *, methods: Sequence[str] = ("plates",), r
     """Our sagittal hip, knee and ankle moments against the Plug-in-Gait moments stored in the
     file, on the single supports where the stance foot is plate-driven (:func:`plate_driven_windows`
     of ``reference``): Pearson r, RMSE and mean difference (ours − PiG) in N·m/kg per joint, for
-    each of ``methods`` on the same frames (our torques projected on PiG's own medio-lateral axis
-    of the distal segment, PiG as stored: conventions in the module docstring).
+    each of ``methods`` on the same frames, our torques projected on PiG's own medio-lateral axis
+    of the distal segment (conventions in the module docstring). Two variants of PiG:
+    ``filtered`` (passed through the SSA filter of our independent coordinates,
+    :func:`filtered_like_ours`, the like-for-like comparison: our plates are block-averaged to
+    the marker rate and our kinematics pass SSA and splines) and ``as_stored``.
 
     Returns
     -------
     dict
-        ``{method: {joint: {"r", "rmse_Nm_per_kg", "mean_difference_Nm_per_kg", "n_frames"}}}``.
+        ``{"filtered" | "as_stored": {method: {joint: {"r", "rmse_Nm_per_kg",
+        "mean_difference_Nm_per_kg", "n_frames"}}}}``.
     """
     mass = res.trial.subject.require_mass()
     windows = plate_driven_windows(res, method=reference)
-    ref = pig_sagittal(res.trial)
-    out = {}
-    for m in methods:
-        ours = sagittal_in_pig_frames(res.model, res.motion.q, res.torques[m], res.trial)
-        c = compare_in_windows(ours, ref, windows)
-        out[m] = {j: {"r": v["r"], "rmse_Nm_per_kg": v["rmse_Nm"] / mass,
-                      "mean_difference_Nm_per_kg": v["mean_difference_Nm"] / mass, "n_frames": v["n_frames"]}
-                  for j, v in c.items()}
+    stored = pig_sagittal(res.trial)
+    out: dict = {}
+    for variant, ref in (("filtered", filtered_like_ours(stored)), ("as_stored", stored)):
+        out[variant] = {}
+        for m in methods:
+            ours = sagittal_in_pig_frames(res.model, res.motion.q, res.torques[m], res.trial)
+            c = compare_in_windows(ours, ref, windows)
+            out[variant][m] = {j: {"r": v["r"], "rmse_Nm_per_kg": v["rmse_Nm"] / mass,
+                                   "mean_difference_Nm_per_kg": v["mean_difference_Nm"] / mass,
+                                   "n_frames": v["n_frames"]} for j, v in c.items()}
     return out
 
 
