@@ -41,13 +41,14 @@ def test_plate_frames_carry_the_foots_own_plate(res):
 
 def test_a_foot_the_plates_do_not_see_gets_the_kinematic_remainder(res):
     """``cfp`` frames: the foot's wrench is G̃ minus the other foot's (Eq. 4.8's principle); the
-    two feet then add up to G̃ exactly."""
+    two feet then add up to G̃ exactly, except where the support clamp moved that foot's COP
+    back into the foot (flagged in ``cop_clamped``)."""
     sh = res.sharing["plates"]
     total = res.ida.total.at(res.ida.ground_point_m)
     for side in SIDES:
         other = "left" if side == "right" else "right"
-        m = sh.source[side] == "cfp"
-        assert m.sum() > 100
+        m = (sh.source[side] == "cfp") & ~sh.cop_clamped[side]
+        assert m.sum() > 100 and sh.cop_clamped[side][sh.source[side] == "plate"].sum() == 0
         s = sh.feet[side].force_N[m] + sh.feet[other].force_N[m]
         assert np.abs(s - total.force_N[m]).max() < 1e-9
         s = sh.feet[side].moment_Nm[m] + sh.feet[other].moment_Nm[m]

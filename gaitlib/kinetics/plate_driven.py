@@ -243,11 +243,14 @@ def share_by_plates(
     # the plates' thresholds or not in stance (a stance foot whose plate reads less than its
     # threshold is not measured by it: its light load is left to the kinematics, not set to zero)
     zeros = np.zeros((n, 3))
-    under = {}
+    under, used = {}, {}
     for s in SIDES:
+        # the plates a foot stands on: those right under its heel or toe; where neither marker is
+        # over a plate but both are within the margin, the plates within the margin
+        used[s] = np.where(on.over[s].any(axis=1)[:, None], on.over[s], on.plates[s])
         F, M = zeros.copy(), zeros.copy()
         for k, w in enumerate(measured):
-            sel = on.over[s][:, k] | (on.plates[s][:, k] & ~on.over[s].any(axis=1))
+            sel = used[s][:, k]
             F[sel] += w.force_N[sel]
             M[sel] += w.moment_Nm[sel]
         under[s] = (F, M)
@@ -255,7 +258,7 @@ def share_by_plates(
     for s in SIDES:
         o = "left" if s == "right" else "right"
         other_may_load = on.over[o] & ~swing[o][:, None]
-        alone = ~(on.over[s] & other_may_load).any(axis=1)
+        alone = ~(used[s] & other_may_load).any(axis=1)
         loaded = under[s][0][:, 2] > 0.0
         driven[s] = on.whole[s] & alone & ~shared_plate & (loaded | ~stance[s])
     # single supports: the plates under the stance foot weigh it (a foot wholly on them carries
