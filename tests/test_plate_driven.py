@@ -171,3 +171,45 @@ def test_plate_lowpass_attenuates_above_its_cut_off_and_refuses_beyond_nyquist(t
     with pytest.raises(ParameterError, match="Nyquist"):
         lowpass_plates(trial, 600.0)
     assert lowpass_plates(trial, None) is trial
+
+
+def _disagreements(trial, **kw) -> list[str]:
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        run_ida(trial, methods=("plates",), **kw)
+    return [str(w.message).split("disagree: ", 1)[1] for w in caught if "markers and plates disagree" in str(w.message)]
+
+
+def test_dynamic_consistency_is_quiet_on_the_real_trials(trial):
+    """The check's bounds hold the three real trials with plates: the treadmill and the two BTK
+    overground walks (with their 11–12 % BW residual) give no warning."""
+    from gaitlib.io.data import btk_path
+
+    assert _disagreements(trial) == []
+    for stem in ("PiG_Motion3_FF", "PiG_Motion-FlatFoot-Full"):
+        assert _disagreements(load_trial(btk_path(stem))) == [], stem
+
+
+@pytest.mark.parametrize("damage, says", [
+    (lambda t: replace(t, plates=tuple(replace(p, force_N=p.force_N[:, [1, 0, 2]]) for p in t.plates)),
+     "plate channels swapped"),
+    (lambda t: replace(t, plates=tuple(replace(p, force_N=p.force_N * [0, 0, 1]) for p in t.plates)),
+     "a plate channel zeroed"),
+    (lambda t: replace(t, marker_rate_hz=200.0, analog_rate_hz=2000.0), "rates"),
+    (lambda t: replace(t, markers_m=t.markers_m + [2.0, 0.0, 0.0]), "markers and plates do not line up"),
+    (lambda t: replace(t, plates=tuple(replace(p, origin_m=p.corners_m.mean(axis=0) * [1, 1, 0]) for p in t.plates)),
+     "plate ORIGIN"),
+])
+def test_dynamic_consistency_names_the_likely_cause(trial, damage, says):
+    """Damaged copies of the treadmill trial that the unit checks let through (plate channels
+    swapped or zeroed, rates doubled everywhere, markers moved 2 m against the plates, ORIGIN
+    zeroed) each raise a warning naming the likely cause with the measured figure."""
+    problems = _disagreements(damage(trial))
+    assert any(says in p for p in problems), problems
+
+
+def test_a_forced_mass_far_from_the_plates_is_warned_about(trial):
+    problems = _disagreements(trial, mass_kg=80.0)
+    assert any("1.42 × the plates'" in p and "subject mass" in p for p in problems), problems

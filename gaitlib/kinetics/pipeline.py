@@ -60,7 +60,13 @@ from gaitlib.kinetics.plates import (
     measured_feet,
     shared_plate_contacts,
 )
-from gaitlib.kinetics.plate_driven import DynamicResidual, dynamic_residual, plate_weight_kg, share_all
+from gaitlib.kinetics.plate_driven import (
+    DynamicResidual,
+    dynamic_residual,
+    plate_weight_kg,
+    share_all,
+    warn_inconsistency,
+)
 from gaitlib.kinetics.sharing import (
     FootSupport,
     SharingResult,
@@ -247,6 +253,7 @@ def run_ida(
                         feet=resolved.feet, excluded=feet.excluded, plate_lag_s=plate_lag_s)  # plates/CFP/STA
     support = supports_for_methods(trial, resolved, motion.t_s, methods, height_m=height_m) if support_clamp else None
     sharing = clamp_methods(sharing, support)                             # kinetics: STA's COPs in the feet
+    warn_inconsistency(sharing, ida, trial, mass_kg=mass_kg)              # kinetics: G̃ against the plates
     torques = torques_per_method(subject.model, motion, sharing, ida,
                                  unmeasured=cons.undetermined_frames)     # kinetics: joint torques
     return TrialIDA(trial=trial, targets=targets, subject=subject, consistency=cons, z_spline=spline,

@@ -55,7 +55,10 @@ from gaitlib.motion.events import Phase
 __all__ = [
     "CONTACT_THRESHOLD_MIN_N",
     "NOISE_SIGMAS",
+    "CONSISTENCY_BOUNDS",
     "DynamicResidual",
+    "consistency_problems",
+    "warn_inconsistency",
     "ON_PLATE_MARGIN_M",
     "SINGLE_SUPPORT_SHARE",
     "SOURCES",
@@ -458,3 +461,89 @@ def plate_weight_kg(trial: Trial, feet: Mapping[str, tuple[str, str]], phases: S
     if not n:
         return None, "no whole stride on the plates and no single support with the stance foot alone and wholly on a plate"
     return total_fz / n / 9.81, f"{len(used)} single supports ({', '.join(used[:3])}{' …' if len(used) > 3 else ''})"
+
+
+#: Bounds of the dynamic-consistency check (:func:`consistency_problems`), calibrated on the
+#: real trials (treadmill: gains 0.9–1.0, AP r 0.95, 4.8 % BW RMS; the two BTK overground walks:
+#: vertical gains 0.84–0.89, AP r 0.85–0.89, AP gains 0.66–0.77, 10.8–11.7 % BW RMS, vertical
+#: offsets up to 20 % BW from a file mass 7–9 % above the plates' weighing) and on damaged copies
+#: of the treadmill trial (Fx and Fy swapped: AP r 0.0; a mass 45 % high: vertical gain 1.42;
+#: rates doubled: vertical gain 3.3; horizontal channels zeroed: no AP signal). Moment residual:
+#: 0.32 (treadmill), 0.63 and 1.45 N·m/kg (BTK; the lower-body marker set locks the trunk to the
+#: pelvis); a plate ORIGIN zeroed gives 2.07.
+CONSISTENCY_BOUNDS = {"vertical_gain": (0.75, 1.3), "ap_gain": (0.5, 1.6), "ap_r_min": 0.6,
+                      "force_rms_pct_bw_max": 20.0, "vertical_offset_pct_bw_max": 25.0,
+                      "moment_rms_Nm_per_kg_max": 1.8}
+
+
+def consistency_problems(result: PlateDrivenResult, ida: IDAResult, *, mass_kg: float) -> list[str]:
+    """What the dynamic consistency between markers and plates (thesis Section 4.4) says is
+    wrong, one sentence each with the measured figures and the likely causes; empty when G̃
+    and the plates agree within :data:`CONSISTENCY_BOUNDS`.
+
+    On the frames where the plates measure the whole ground reaction (``ground_on_plates``),
+    each component of G̃ is regressed on the plate sum (G̃ ≈ gain · plates + offset): a gain
+    far from 1 on the vertical force points at the mass or the rates, a lost fore–aft
+    correlation at the plate channels (order, zeroed, corners or origin), a large residual at
+    units, events or markers moved against the plates. No such frame although the plates are
+    loaded means that markers and plates do not line up.
+    """
+    whole = result.ground_on_plates
+    if whole is None:
+        return []
+    loaded = bool(np.nanmax(np.abs(result.plates_sum.force_N[:, 2]), initial=0.0) > CONTACT_THRESHOLD_MIN_N)
+    if not whole.any():
+        return (["no frame where the feet stand on the plates although the plates are loaded: markers and plates do "
+                 "not line up (markers moved or rotated against the plates, plate CORNERS/ORIGIN, or the lab frame)"]
+                if loaded else [])
+    b = CONSISTENCY_BOUNDS
+    bw = mass_kg * 9.81
+    G = ida.total.at(ida.ground_point_m).force_N[whole]
+    P = result.plates_sum.force_N[whole]
+    out = []
+    r = dynamic_residual(result, ida, mass_kg=mass_kg)
+    if r.force_rms_pct_bw > b["force_rms_pct_bw_max"]:
+        out.append(f"G̃ and the plates differ by {r.force_rms_pct_bw:.0f} % BW RMS (more than "
+                   f"{b['force_rms_pct_bw_max']:.0f} %): check the units, the rates, the events and the subject mass")
+    if r.moment_rms_Nm / mass_kg > b["moment_rms_Nm_per_kg_max"]:
+        out.append(f"G̃'s moment and the plates' differ by {r.moment_rms_Nm / mass_kg:.2f} N·m/kg RMS (more than "
+                   f"{b['moment_rms_Nm_per_kg_max']:g}): check the plate ORIGIN, the moment channels and their units")
+    ok = np.isfinite(G).all(axis=1) & np.isfinite(P).all(axis=1)
+    G, P = G[ok], P[ok]
+    if len(G) < 10:
+        return out
+    for i, name, gain_bounds in ((2, "vertical", b["vertical_gain"]), (0, "fore–aft", b["ap_gain"])):
+        var = float(np.var(P[:, i]))
+        if var < (0.01 * bw) ** 2:
+            out.append(f"the plates' {name} force hardly varies ({np.sqrt(var):.1f} N SD) while G̃'s does "
+                       f"({np.std(G[:, i]):.0f} N SD): a plate channel zeroed or missing?")
+            continue
+        gain = float(np.cov(P[:, i], G[:, i])[0, 1] / var)
+        offset = float(np.mean(G[:, i]) - gain * np.mean(P[:, i]))
+        corr = float(np.corrcoef(P[:, i], G[:, i])[0, 1])
+        if not gain_bounds[0] <= gain <= gain_bounds[1]:
+            cause = ("the subject mass or the point/analog rates" if i == 2 else
+                     "the plate channel order or calibration, or the plate axes")
+            out.append(f"G̃'s {name} force is {gain:.2f} × the plates' ({gain_bounds[0]:g}–{gain_bounds[1]:g} expected): "
+                       f"check {cause}")
+        if i == 0 and corr < b["ap_r_min"]:
+            out.append(f"G̃'s fore–aft force does not follow the plates' (r = {corr:.2f}, at least {b['ap_r_min']:g} "
+                       "expected): plate channels swapped (Fx/Fy), plate axes or CORNERS wrong, or markers rotated "
+                       "against the plates")
+        if i == 2 and abs(offset) > b["vertical_offset_pct_bw_max"] / 100 * bw:
+            out.append(f"G̃'s vertical force is offset from the plates' by {100 * offset / bw:.0f} % BW: a plate zero "
+                       "offset, or the subject mass")
+    return out
+
+
+def warn_inconsistency(sharing: Mapping[str, SharingResult], ida: IDAResult, trial: Trial, *, mass_kg: float | None) -> None:
+    """A :class:`~gaitlib.core.errors.GaitlibWarning` per problem :func:`consistency_problems`
+    finds in the plate-driven result of ``sharing`` (nothing without one)."""
+    result = sharing.get("plates")
+    if not isinstance(result, PlateDrivenResult):
+        return
+    mass = trial.subject.mass_kg if mass_kg is None else mass_kg
+    if not mass:
+        return
+    for problem in consistency_problems(result, ida, mass_kg=float(mass)):
+        warnings.warn(f"{trial.path}: markers and plates disagree: {problem}", GaitlibWarning, stacklevel=3)
