@@ -276,3 +276,29 @@ def test_toe_gaps_fall_back_to_the_plate_foot_offs():
     unload = [e for e in ev.detect_events_hybrid(gappy, foot_off="unload") if e.kind == "foot_off"]
     assert [e for e in hybrid if e.side == "right"] == [e for e in unload if e.side == "right"]
     assert [e for e in hybrid if e.side == "left"] == [e for e in toe if e.side == "left"]
+
+
+def _event_warnings(trial):
+    import warnings
+
+    from gaitlib.motion.events import warn_event_timing
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        warn_event_timing(trial)
+    return [str(w.message) for w in caught if "events and plates disagree" in str(w.message)]
+
+
+def test_stored_events_checked_against_the_plates(trial):
+    """The treadmill's stored events are within 30 ms of the plates' own (median 3–8 ms for
+    strikes, 16–21 ms for offs): no warning. All events 100 ms late, or Left and Right swapped,
+    are named with the measured figure."""
+    from dataclasses import replace
+
+    assert _event_warnings(trial) == []
+    late = replace(trial, events=tuple(replace(e, time_s=e.time_s + 0.1) for e in trial.events))
+    msgs = _event_warnings(late)
+    assert any("foot strikes are 10" in m and "ms after the plates' own" in m for m in msgs), msgs
+    other = {"left": "right", "right": "left"}
+    swapped = replace(trial, events=tuple(replace(e, side=other[e.side]) for e in trial.events))
+    assert any("contexts swapped" in m for m in _event_warnings(swapped)), _event_warnings(swapped)

@@ -77,7 +77,7 @@ from gaitlib.kinetics.sharing import (
 from gaitlib.kinetics.wrench import Wrench
 from gaitlib.motion.consistency import ConsistencyResult, solve_consistency
 from gaitlib.motion.coordinates import Motion, smooth_motion, state_from_independent
-from gaitlib.motion.events import Phase, require_events, support_phases_of
+from gaitlib.motion.events import Phase, require_events, support_phases_of, warn_event_timing
 from gaitlib.motion.markers import joint_targets
 from gaitlib.motion.signal import SplineTrajectory
 from gaitlib.protocols.protocol import Protocol, ResolvedProtocol, resolve_protocol, with_model_builder
@@ -235,6 +235,8 @@ def run_ida(
     check_lateral_medial(trial, resolved)                                 # io: left/right markers not swapped
     assignment = assign_plates(trial, methods) if has_plates else None    # kinetics: plate → foot, per contact
     excluded = shared_plate_contacts(trial) if has_plates else ()         # kinetics: plates carrying both feet
+    if has_plates:
+        warn_event_timing(trial)                                          # motion: stored events against plates
     phases = support_phases_of(trial, plate_timed=has_plates)             # motion: single / double supports
     check_subject(trial, mass_kg=mass_kg, height_m=height_m,              # io: mass, height, plates' weight
                   plate_weight=plate_weight_kg(trial, resolved.feet, phases, excluded=excluded) if has_plates else None)

@@ -53,6 +53,9 @@ from gaitlib.io.trial import GaitEvent, Trial
 from gaitlib.motion.signal import lowpass
 
 __all__ = [
+    "EVENT_PLATE_TOLERANCE_S",
+    "event_timing_problems",
+    "warn_event_timing",
     "require_events",
     "support_phases_of",
     "Stride",
@@ -803,3 +806,53 @@ def support_phases_of(trial: Trial, *, plate_timed: bool) -> tuple[Phase, ...]:
     """The trial's single and double supports, from its events refined to the plate threshold
     crossings when ``plate_timed`` (:func:`refine_events_with_plates`), else as stored."""
     return tuple(support_phases(refine_events_with_plates(trial) if plate_timed else trial.events))
+
+
+#: Stored events whose median distance to the plates' own events exceeds this are reported (s).
+EVENT_PLATE_TOLERANCE_S = 0.030
+
+
+def event_timing_problems(stored: Sequence[GaitEvent], detected: Sequence[GaitEvent], *,
+                          tolerance_s: float = EVENT_PLATE_TOLERANCE_S) -> list[str]:
+    """Where the stored events disagree with the plates' own (``detected``, e.g.
+    :func:`detect_events_hybrid`): per kind, the median distance of each stored event to the
+    nearest detected event of the same foot above ``tolerance_s`` (events late or early), or
+    most stored events nearer to the other foot's detected events than to their own (Left and
+    Right contexts swapped). One sentence each, with the measured figures."""
+    out = []
+    swapped = total = 0
+    for kind in ("foot_strike", "foot_off"):
+        offsets = []
+        for e in stored:
+            if e.kind != kind:
+                continue
+            own = [d.time_s - e.time_s for d in detected if d.kind == kind and d.side == e.side]
+            other = [d.time_s - e.time_s for d in detected if d.kind == kind and d.side != e.side]
+            if not own:
+                continue
+            near = min(own, key=abs)
+            offsets.append(near)
+            total += 1
+            if other and abs(min(other, key=abs)) < tolerance_s < abs(near):
+                swapped += 1
+        if len(offsets) >= 3:
+            med = float(np.median(offsets))
+            if abs(med) > tolerance_s:
+                out.append(f"the stored {kind.replace('_', ' ')}s are {1000 * abs(med):.0f} ms "
+                           f"{'before' if med > 0 else 'after'} the plates' own (median of {len(offsets)}; "
+                           f"more than {1000 * tolerance_s:.0f} ms)")
+    if total >= 4 and swapped > total / 2:
+        out.append(f"{swapped} of {total} stored events lie on the other foot's plate contacts: Left and Right "
+                   "contexts swapped?")
+    return out
+
+
+def warn_event_timing(trial: Trial) -> None:
+    """A :class:`~gaitlib.core.errors.GaitlibWarning` per problem of the trial's stored events
+    against its plates (:func:`event_timing_problems`; nothing without loaded plates)."""
+    try:
+        detected = detect_events_hybrid(trial, foot_off="unload")
+    except (EventError, ValueError):
+        return
+    for problem in event_timing_problems(trial.events, detected):
+        warnings.warn(f"{trial.path}: events and plates disagree: {problem}", GaitlibWarning, stacklevel=3)
