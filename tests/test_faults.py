@@ -620,3 +620,41 @@ def test_protocol_parameter_without_any_source_names_the_param_option(capsys, tm
     assert rc == 2 and "pass --mass KG --height M --param leg_length_l=VALUE --param leg_length_r=VALUE" in err, err
     rc, err = _ida(capsys, path, tmp_path / "b", "--markerset", str(proto), "--mass", "74", "--height", "1.76")
     assert rc == 2 and "needs leg_length_l, leg_length_r" in err and "--param leg_length_r=VALUE" in err, err
+
+
+# --- issue 23, second pass: crashes and input validation ---------------------------------
+
+def _plate_nan(first: int, last: int | None):
+    """Fz of plate 1 (analog channel 3, Force.Fz1) NaN over samples [first, last) (None: the end)."""
+    def edit(a):
+        a[0, 2, first:last] = np.nan
+    return _analog(edit)
+
+
+def test_directory_or_device_as_input_is_a_gaitlib_error(capsys, tmp_path):
+    from gaitlib.core.errors import C3DFileError
+
+    with pytest.raises(C3DFileError, match="is a directory, not a C3D file") as info:
+        load_trial(tmp_path)
+    assert isinstance(info.value, GaitlibError) and isinstance(info.value, FileNotFoundError)
+    with pytest.raises(C3DFileError, match="is not a regular file .*not a C3D file"):
+        load_trial("/dev/null")
+    with pytest.raises(C3DFileError, match="C3D file not found"):
+        load_trial(tmp_path / "nope.c3d")
+    rc, err = _ida(capsys, "/dev/null", tmp_path / "o")
+    assert rc == 2 and err == "gaitlib ida: /dev/null: is not a regular file (a device or pipe?), not a C3D file", err
+
+
+def test_point_frames_disagreeing_with_the_header_is_named(tmp_path, trial_file):
+    import shutil
+
+    from tests.conftest import patch_c3d_parameter
+
+    path = tmp_path / "frames500.c3d"
+    shutil.copyfile(trial_file, path)
+    path.chmod(0o644)
+    patch_c3d_parameter(path, "POINT", "FRAMES", [500])
+    with pytest.warns(GaitlibWarning, match=r"POINT:FRAMES 500 disagrees with the header's 1206 frames \(45–1250\): "
+                                            r"500 frames read, as POINT:FRAMES says"):
+        got = load_trial(path)
+    assert got.n_frames == 500

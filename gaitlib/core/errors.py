@@ -25,6 +25,7 @@ __all__ = [
     "PlausibilityError",
     "C3DError",
     "C3DReadError",
+    "C3DFileError",
     "MissingMarkersError",
     "MarkerGapError",
     "UnitError",
@@ -70,6 +71,12 @@ class C3DError(GaitlibError, ValueError):
 
 class C3DReadError(C3DError):
     """The file is not a readable C3D file (wrong format or truncated)."""
+
+
+class C3DFileError(GaitlibError, FileNotFoundError):
+    """The input path is not a C3D file at all: missing, a directory, or not a regular file
+    (``/dev/null``). A ``FileNotFoundError`` (so an ``OSError``), as :func:`load_trial` raised
+    before for every such path."""
 
 
 class MissingMarkersError(C3DError):

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gaitlib.core.errors import C3DReadError, UnitError
+from gaitlib.core.errors import C3DFileError, C3DReadError, GaitlibWarning, UnitError
 
 __all__ = [
     "ANGLE_TO_RAD",
@@ -114,13 +114,38 @@ def contiguous_runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return [(int(a), int(b) - 1) for a, b in zip(idx[::2], idx[1::2])]
 
 
+def check_frame_count(head: bytes, params: dict, n_read: int, path: Path) -> None:
+    """Warn when ``POINT:FRAMES`` disagrees with the header's frame count (header words 4 and 5:
+    first and last frame, 16-bit). ezc3d reads the number of frames ``POINT:FRAMES`` gives
+    (the header's last frame overflows beyond 65535 frames, so the parameter is the one that
+    holds on long trials); the warning names both counts and the one read."""
+    import struct
+    import warnings
+
+    processor = head[512 + 3] if len(head) > 515 else 84
+    first, last = struct.unpack((">" if processor == 86 else "<") + "2H", head[6:10])
+    frames = scalar(param(params, "POINT", "FRAMES", [None]))
+    if frames is None or last < first or last >= 65535:
+        return
+    header = last - first + 1
+    if int(frames) % 65536 != header:  # a negative int16 POINT:FRAMES is its unsigned value
+        warnings.warn(f"{path}: POINT:FRAMES {int(frames)} disagrees with the header's {header} frames "
+                      f"({first}–{last}): {n_read} frames read, as POINT:FRAMES says (the parameter governs "
+                      "on long trials, where the header's 16-bit last frame overflows); check the file's export",
+                      GaitlibWarning, stacklevel=3)
+
+
 def read_c3d(path: Path):
     """The file read by ezc3d, checked (header key, rates, size), with ``["data"]["analogs"]``
     replaced by :func:`analog_values` (the C3D guide's scaling)."""
     import ezc3d
 
+    if path.is_dir():
+        raise C3DFileError(f"{path}: is a directory, not a C3D file")
+    if not path.exists():
+        raise C3DFileError(f"C3D file not found: {path}")
     if not path.is_file():
-        raise FileNotFoundError(f"C3D file not found: {path}")
+        raise C3DFileError(f"{path}: is not a regular file (a device or pipe?), not a C3D file")
     with path.open("rb") as fh:
         head = fh.read(1024)
     if len(head) < 512 or head[1] != 0x50:
@@ -135,6 +160,7 @@ def read_c3d(path: Path):
     if actual < expected:
         raise C3DReadError(f"{path}: truncated: its header promises {expected} bytes, "
                            f"the file has {actual}")
+    check_frame_count(head, c3d["parameters"], int(c3d["data"]["points"].shape[2]), path)
     analogs = c3d["data"]["analogs"]
     if analogs.size:
         c3d["data"]["analogs"] = analog_values(path, head, c3d["parameters"], analogs.shape)
