@@ -631,6 +631,31 @@ def _plate_nan(first: int, last: int | None):
     return _analog(edit)
 
 
+def _event_times(edit):
+    def f(c):
+        t = c["parameters"]["EVENT"]["TIMES"]["value"]
+        c["parameters"]["EVENT"]["TIMES"]["value"] = edit(t.copy())
+    return f
+
+
+def test_one_nan_event_time_is_dropped_with_a_warning(modified_c3d, trial):
+    def nan4(t):
+        t[1, 3] = np.nan
+        return t
+
+    with pytest.warns(GaitlibWarning, match=r"EVENT:TIMES of event 4 \(Left Foot Off\) is nan, not a time: that "
+                                            "event is dropped"):
+        got = load_trial(modified_c3d(_event_times(nan4)))
+    assert len(got.events) == len(trial.events) - 1
+    assert all(np.isfinite(e.time_s) for e in got.events)
+    events.refine_events_with_plates(got)  # formerly: cannot convert float NaN to integer
+
+
+def test_event_times_with_one_row_is_one_line(capsys, tmp_path, modified_c3d):
+    rc, err = _ida(capsys, modified_c3d(_event_times(lambda t: t[1:2])), tmp_path / "o")
+    assert rc == 2 and "EVENT:TIMES has shape (1, 43); the C3D guide stores 2 × N (minutes, seconds)" in err, err
+
+
 def test_directory_or_device_as_input_is_a_gaitlib_error(capsys, tmp_path):
     from gaitlib.core.errors import C3DFileError
 

@@ -23,6 +23,7 @@ Examples
 from __future__ import annotations
 
 import re
+import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +35,7 @@ from gaitlib.core.errors import (
     C3DError,
     C3DReadError,
     ForcePlateError,
+    GaitlibWarning,
     MarkerGapError,
     MissingMarkersError,
     MissingSubjectDataError,
@@ -518,10 +520,14 @@ def _events(params: dict, rate: float, first_frame: int, n_frames: int, path: Pa
     seconds = event_seconds(times, len(labels), path=path)
     kinds = {"foot strike": "foot_strike", "foot off": "foot_off"}
     out = []
-    for t, lab, ctx in zip(seconds, labels, contexts):
+    for k, (t, lab, ctx) in enumerate(zip(seconds, labels, contexts)):
         kind = kinds.get(lab.strip().lower())
         side = ctx.strip().lower()
         if kind is None or side not in ("left", "right"):
+            continue
+        if not np.isfinite(t):
+            warnings.warn(f"{path}: EVENT:TIMES of event {k + 1} ({ctx.strip()} {lab.strip()}) is {t}, not a "
+                          "time: that event is dropped", GaitlibWarning, stacklevel=4)
             continue
         frame = int(round(t * rate)) - first_frame
         if 0 <= frame < n_frames:
