@@ -108,7 +108,7 @@ def test_cli_full_body_plug_in_gait_without_plates(tmp_path, fullbody_file, caps
 
 def test_cli_rejects_bad_options(tmp_path, fullbody_file, capsys):
     assert main(["ida", str(fullbody_file), "--out", str(tmp_path / "a"), "--filter", "butterworth:-3"]) == 2
-    assert "cut-off must be a positive number" in capsys.readouterr().err
+    assert "cut-off must be a positive finite number" in capsys.readouterr().err
     assert main(["ida", str(fullbody_file), "--out", str(tmp_path / "b"), "--param", "knee_width_r"]) == 2
     assert "expected NAME=VALUE" in capsys.readouterr().err
     assert main(["ida", str(fullbody_file), "--out", str(tmp_path / "c"), "--bsp", "vaughan"]) == 2

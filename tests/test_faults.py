@@ -17,7 +17,7 @@ from gaitlib.motion import events
 from gaitlib.io.checks import check_subject, plate_weight_kg
 from gaitlib.apps.cli import main
 from gaitlib.core.errors import EventError, GaitlibError, GaitlibWarning, PlateAssignmentError, PlausibilityError
-from gaitlib.core.errors import ForcePlateError
+from gaitlib.core.errors import ForcePlateError, ParameterError
 from gaitlib.io.trial import load_trial
 from gaitlib.kinetics.plates import foot_plate_wrenches, plate_assignment
 
@@ -656,6 +656,24 @@ def test_event_times_with_one_row_is_one_line(capsys, tmp_path, modified_c3d):
     assert rc == 2 and "EVENT:TIMES has shape (1, 43); the C3D guide stores 2 × N (minutes, seconds)" in err, err
 
 
+@pytest.mark.parametrize("hz", ["50", "1000"])
+def test_butterworth_cutoff_above_nyquist_refused_after_loading(capsys, tmp_path, trial_file, hz):
+    rc, err = _ida(capsys, trial_file, tmp_path / "o", "--filter", f"butterworth:{hz}")
+    assert rc == 2 and f"filter 'butterworth:{hz}': the Butterworth cut-off {hz} Hz must lie below the marker " \
+                       "rate's Nyquist frequency 50 Hz (100 Hz markers of" in err, err
+    assert "marker protocol" not in capsys.readouterr().err  # refused before anything is computed
+
+
+@pytest.mark.parametrize("hz", ["inf", "nan", "-inf"])
+def test_butterworth_cutoff_not_finite_refused_by_the_parser(capsys, tmp_path, trial_file, hz):
+    from gaitlib.motion.markers import parse_filter
+
+    with pytest.raises(ParameterError, match="must be a positive finite number of Hz"):
+        parse_filter(f"butterworth:{hz}")
+    rc, err = _ida(capsys, trial_file, tmp_path / "o", "--filter", f"butterworth:{hz}")
+    assert rc == 2 and "positive finite number of Hz" in err, err
+
+
 def test_directory_or_device_as_input_is_a_gaitlib_error(capsys, tmp_path):
     from gaitlib.core.errors import C3DFileError
 
@@ -668,6 +686,22 @@ def test_directory_or_device_as_input_is_a_gaitlib_error(capsys, tmp_path):
         load_trial(tmp_path / "nope.c3d")
     rc, err = _ida(capsys, "/dev/null", tmp_path / "o")
     assert rc == 2 and err == "gaitlib ida: /dev/null: is not a regular file (a device or pipe?), not a C3D file", err
+
+
+def test_unknown_param_name_is_refused_with_the_valid_ones(capsys, tmp_path, trial_file):
+    rc, err = _ida(capsys, trial_file, tmp_path / "o", "--param", "nosuch=1")
+    assert rc == 2 and err == ("gaitlib ida: --param nosuch: not a parameter of protocol hbm2; valid: lumbar_dx, "
+                               "lumbar_dz and the thesis Table 3.2 measurements A1…A20"), err
+
+
+def test_known_param_names_pass_the_check(trial):
+    from gaitlib.apps.ida_command import _check_parameter_names
+    from gaitlib.protocols.protocol import resolve_protocol
+
+    resolved = resolve_protocol(trial, None)
+    _check_parameter_names(resolved, {"lumbar_dx": 0.01, "A5": 0.49, "A20": 0.1})
+    with pytest.raises(ParameterError, match="--param A21, knee_width_r: not a parameter of protocol hbm2"):
+        _check_parameter_names(resolved, {"A21": 1.0, "knee_width_r": 0.1})
 
 
 def test_point_frames_disagreeing_with_the_header_is_named(tmp_path, trial_file):

@@ -163,6 +163,21 @@ def _commit_outputs(tmp: Path, out: Path) -> None:
     tmp.rmdir()
 
 
+#: Thesis Table 3.2 measurement symbols (``--bsp vaughan``), valid ``--param`` names for every protocol.
+THESIS_MEASUREMENTS = tuple(f"A{k}" for k in range(1, 21))
+
+
+def _check_parameter_names(resolved, params: dict) -> None:
+    """Refuse ``--param`` names that are neither a parameter of the protocol's table nor a
+    thesis Table 3.2 symbol (``A1``…``A20``): they would be silently ignored."""
+    valid = set(resolved.markerset.params) | set(THESIS_MEASUREMENTS)
+    unknown = [n for n in params if n not in valid]
+    if unknown:
+        raise ParameterError(f"--param {', '.join(unknown)}: not a parameter of protocol {resolved.protocol.name}; "
+                             f"valid: {', '.join(sorted(resolved.markerset.params)) or '(none)'} and the thesis "
+                             "Table 3.2 measurements A1…A20")
+
+
 def _unobtainable_parameters(trial, resolved, params: dict) -> tuple[str, ...]:
     """The protocol parameters that neither the file, the options, the markers nor an
     estimate from the body height can give (checked with a placeholder height and mass)."""
@@ -228,6 +243,7 @@ def run_ida_command(args: argparse.Namespace) -> int:
             raise ParameterError(f"--param {item!r}: expected NAME=VALUE with a number") from None
     protocol = None if args.markerset == "auto" else args.markerset
     trial = load_trial(args.trial, protocol=protocol)
+    parse_filter(args.filter, rate_hz=trial.marker_rate_hz, path=trial.path)  # before any computing
     if args.no_plates:
         trial = replace(trial, plates=())
     try:
@@ -235,6 +251,7 @@ def run_ida_command(args: argparse.Namespace) -> int:
     except (ProtocolError, MissingMarkersError) as exc:
         print(f"gaitlib ida: unsupported marker set: {exc}", file=sys.stderr)
         return 2
+    _check_parameter_names(resolved, params)
     print(f"marker protocol: {resolved.protocol.name}"
           f"{' (detected)' if protocol is None else ''} — {resolved.protocol.description}", file=sys.stderr)
     sharing = args.sharing

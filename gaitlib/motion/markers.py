@@ -42,16 +42,20 @@ __all__ = [
 FILTERS = ("ssa", "butterworth:HZ", "auto", "none")
 
 
-def parse_filter(spec: str | None) -> tuple[str, float | None]:
+def parse_filter(spec: str | None, *, rate_hz: float | None = None, path: object = None) -> tuple[str, float | None]:
     """``"ssa"`` (thesis, default), ``"butterworth:HZ"`` (4th-order zero-lag low-pass at HZ),
     ``"auto"`` (the same low-pass, its cut-off chosen per marker coordinate by Winter's
     residual analysis: :func:`marker_cutoffs`), ``"none"`` → (kind, cut-off in Hz or None).
+    Given the marker rate ``rate_hz`` (and the trial's ``path`` for the message), a Butterworth
+    cut-off must also lie below its Nyquist frequency ``rate_hz / 2``.
 
     Raises
     ------
     ParameterError
-        An unknown filter, or a Butterworth cut-off that is not a positive number.
+        An unknown filter, or a Butterworth cut-off that is not a positive finite number (or
+        not below the marker rate's Nyquist frequency).
     """
+    where = f" of {path}" if path is not None else ""
     spec = "ssa" if spec is None else str(spec).strip().lower()
     if spec in ("ssa", "none", "auto"):
         return spec, None
@@ -60,8 +64,11 @@ def parse_filter(spec: str | None) -> tuple[str, float | None]:
             hz = float(spec.split(":", 1)[1])
         except ValueError:
             hz = float("nan")
-        if not hz > 0:
-            raise ParameterError(f"filter {spec!r}: the Butterworth cut-off must be a positive number of Hz")
+        if not (np.isfinite(hz) and hz > 0):
+            raise ParameterError(f"filter {spec!r}: the Butterworth cut-off must be a positive finite number of Hz")
+        if rate_hz is not None and not hz < rate_hz / 2:
+            raise ParameterError(f"filter {spec!r}: the Butterworth cut-off {hz:g} Hz must lie below the marker "
+                                 f"rate's Nyquist frequency {rate_hz / 2:g} Hz ({rate_hz:g} Hz markers{where})")
         return "butterworth", hz
     raise ParameterError(f"unknown filter {spec!r}; use one of {', '.join(FILTERS)}")
 
