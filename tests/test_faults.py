@@ -168,7 +168,8 @@ def test_sta_runs_when_the_plates_cannot_be_mapped_to_feet(trial):
         run_ida(dead, methods=("sta",))
     with pytest.raises(PlateAssignmentError, match="right foot"):
         run_ida(dead, methods=("cfp",), filter="none", mass_kg=mass)
-    res = run_ida(dead, methods=("sta",), filter="none", mass_kg=mass)
+    with pytest.warns(GaitlibWarning, match=r"forced mass 55\.3\d* kg .* from the 30\.8 kg the plates weigh"):
+        res = run_ida(dead, methods=("sta",), filter="none", mass_kg=mass)
     assert res.plates is None and np.isfinite(res.torques["sta"][200:1000]).all()
 
 
@@ -717,3 +718,15 @@ def test_point_frames_disagreeing_with_the_header_is_named(tmp_path, trial_file)
                                             r"500 frames read, as POINT:FRAMES says"):
         got = load_trial(path)
     assert got.n_frames == 500
+
+
+def test_forced_mass_disagreeing_with_the_plates_is_warned(trial):
+    weighed = plate_weight_kg(trial)
+    with pytest.warns(GaitlibWarning, match=r"forced mass 80 kg \(--mass\) differs by 43 % \(more than 15 %\) from the 55\.8 kg the "
+                                            r"plates weigh on 10 whole strides .*; 80 kg used as forced"):
+        check_subject(trial, mass_kg=80.0, plate_weight=(weighed, "10 whole strides (…)"))
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_subject(trial, mass_kg=60.0, plate_weight=(weighed, "10 whole strides"))  # 8 %: silent

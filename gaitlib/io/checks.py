@@ -99,7 +99,8 @@ def check_subject(trial, *, mass_kg: float | None = None, height_m: float | None
     trial : Trial
     mass_kg, height_m : float, optional
         Values given by the caller (e.g. ``--mass``): they override the file's; a given mass
-        is *forced*: only its human range is checked, not its agreement with the plates.
+        is *forced*: only its human range is refused; its disagreement with the plates' weight
+        by more than ``ranges.mass_tolerance`` is a :class:`GaitlibWarning` naming both.
     ranges : HumanRanges
     plate_weight : (float or None, str), optional
         The body mass the plates weigh and on which windows
@@ -134,6 +135,14 @@ def check_subject(trial, *, mass_kg: float | None = None, height_m: float | None
                 hint = " (a value in m stored in the file's mm field?)" if not given else ""
             raise PlausibilityError(f"{source}: subject {what} {value:g} {unit} is outside the human range "
                                     f"{lo:g}–{hi:g} {unit}{hint}{scale if what == 'mass' else ''}")
+    if mass_kg is not None and weighed is not None:
+        rel = abs(mass_kg - weighed) / weighed
+        if rel > ranges.mass_tolerance:
+            import warnings
+
+            warnings.warn(f"{path}: forced mass {mass_kg:g} kg (--mass) differs by {100 * rel:.0f} % (more than "
+                          f"{100 * ranges.mass_tolerance:.0f} %) from the {weighed:.1f} kg the plates weigh on "
+                          f"{windows}; {mass_kg:g} kg used as forced", GaitlibWarning, stacklevel=1)
     if mass_kg is None and weighed is not None and trial.subject.mass_kg is not None:
         rel = abs(trial.subject.mass_kg - weighed) / weighed
         if rel > ranges.mass_tolerance:
