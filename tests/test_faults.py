@@ -632,6 +632,49 @@ def _plate_nan(first: int, last: int | None):
     return _analog(edit)
 
 
+@pytest.mark.parametrize("first, last, start_s, span", [
+    (620, 700, "1.060", (1.06, 1.804)),     # over the onset of plate 1's second contact (1.068 s)
+    (5000, 6000, "5.440", (5.44, 6.439)),   # 1 s: a whole contact hidden
+    (0, 100, "0.440", (0.44, 0.671)),       # the first 100 ms of the trial
+    (-100, None, "12.400", (11.269, 12.499)),  # the last 100 ms
+])
+def test_nan_in_a_plate_channel_is_masked_and_its_contacts_excluded(modified_c3d, trial, first, last, start_s, span):
+    """Formerly ``cannot convert float NaN to integer`` in refine_events_with_plates: now the
+    block is warned about with plate, channel and times, the contacts it touches give no plate
+    event (the kinematics give them: all 43 events within 20 ms of the clean trial's), and the
+    unknown span is excluded from the plate-driven wrenches and the plates' weight."""
+    from gaitlib.kinetics.plate_driven import plate_weight_kg as weigh
+    from gaitlib.kinetics.plates import excluded_plate_windows, shared_plate_contacts
+    from gaitlib.protocols.protocol import resolve_protocol
+
+    with pytest.warns(GaitlibWarning, match=rf"plate 1: {(last or 12060) - first % 12060} non-finite analog sample\(s\) "
+                                            rf"from {start_s} s to [\d.]+ s in channel 3 \(Force\.Fz1\): set to NaN"):
+        masked = load_trial(modified_c3d(_plate_nan(first, last)))
+    spans = events.nonfinite_plate_spans(masked)
+    assert len(spans) == 1 and spans[0] == pytest.approx(span, abs=1e-3)
+    assert excluded_plate_windows(masked) == shared_plate_contacts(masked) + spans
+    refined = events.refine_events_with_plates(masked)
+    rows = events.compare_events(refined, events.refine_events_with_plates(trial))
+    assert len(refined) == 43 and events.timing_error_summary(rows)["n_missed"] == 0
+    assert events.timing_error_summary(rows)["max"] < 20.0
+    feet = resolve_protocol(masked, None).feet
+    weighed, _ = weigh(masked, feet, events.support_phases_of(masked, plate_timed=True),
+                       excluded=excluded_plate_windows(masked))
+    assert weighed == pytest.approx(55.8, abs=0.3)
+
+
+def test_nan_at_a_contact_onset_runs_through_the_cli(capsys, tmp_path, modified_c3d):
+    with pytest.warns(GaitlibWarning, match="channel 3"):
+        rc = main(["ida", str(modified_c3d(_plate_nan(620, 700))), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 0 and "Traceback" not in err, err
+    assert "1 span(s) where a plate's reading is unknown (non-finite samples and the contacts they touch: " \
+           "1.06–1.80 s) excluded" in err, err
+    assert "6 plate contact(s) carry both feet at once" in err
+    summary = __import__("json").loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["dynamic_residual"]["n_frames"] == 1198  # the 8 NaN frames measure nothing
+
+
 def _event_times(edit):
     def f(c):
         t = c["parameters"]["EVENT"]["TIMES"]["value"]

@@ -225,7 +225,7 @@ def run_ida_command(args: argparse.Namespace) -> int:
     from gaitlib.kinetics.pipeline import run_ida
     from gaitlib.kinetics.plate_agreement import sharing_rmse_table, total_wrench_table
     from gaitlib.kinetics.plate_driven import plate_weight_kg
-    from gaitlib.kinetics.plates import plates_loaded, shared_plate_contacts
+    from gaitlib.kinetics.plates import excluded_plate_windows, plates_loaded
     from gaitlib.motion.events import support_phases_of
     from gaitlib.motion.markers import parse_filter
     from gaitlib.protocols.protocol import resolve_protocol
@@ -301,7 +301,7 @@ def run_ida_command(args: argparse.Namespace) -> int:
     weighed = None
     if loaded and trial.events:
         phases = support_phases_of(trial, plate_timed=True)
-        weighed = plate_weight_kg(trial, resolved.feet, phases, excluded=shared_plate_contacts(trial))
+        weighed = plate_weight_kg(trial, resolved.feet, phases, excluded=excluded_plate_windows(trial))
     check_subject(trial, mass_kg=mass, height_m=height, plate_weight=weighed)
     res = run_ida(trial, protocol=resolved.protocol, bsp=args.bsp, filter=args.filter, model=args.model,
                   params=params or None, methods=(sharing,), mass_kg=mass, height_m=height,
@@ -359,10 +359,15 @@ def run_ida_command(args: argparse.Namespace) -> int:
     if nan_rows:
         print(f"{nan_rows} of {len(t)} rows of joint_moments have NaN (frames without measured pose, "
               "contacts shared by both feet, trial ends outside a support phase)", file=sys.stderr)
-    if res.excluded:
-        what = ("the feet's wrenches come from the kinematics there" if sharing == "plates"
-                else "those double supports are not shared by the plates")
-        print(f"{len(res.excluded)} plate contact(s) carry both feet at once: {what} (see the README)", file=sys.stderr)
+    unknown = gevents.nonfinite_plate_spans(trial) if res.plates is not None else ()
+    n_shared = len(res.excluded) - len(unknown)
+    what = ("the feet's wrenches come from the kinematics there" if sharing == "plates"
+            else "those double supports are not shared by the plates")
+    if n_shared:
+        print(f"{n_shared} plate contact(s) carry both feet at once: {what} (see the README)", file=sys.stderr)
+    if unknown:
+        print(f"{len(unknown)} span(s) where a plate's reading is unknown (non-finite samples and the contacts they "
+              f"touch: {', '.join(f'{a:.2f}–{b:.2f} s' for a, b in unknown)}) excluded: {what}", file=sys.stderr)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:

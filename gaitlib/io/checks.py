@@ -233,7 +233,8 @@ SPIKE_BODY_WEIGHTS = 5.0
 SPIKE_FORCE_N = 10000.0
 
 
-def check_plates(plates: Sequence, *, path: object, time_s: np.ndarray, mass_kg: float | None = None) -> list:
+def check_plates(plates: Sequence, *, path: object, time_s: np.ndarray, mass_kg: float | None = None,
+                 channels: Sequence[str] = ()) -> list:
     """Check force plates in lab axes (Z up) right after loading; return them with non-finite
     samples set to NaN.
 
@@ -258,6 +259,9 @@ def check_plates(plates: Sequence, *, path: object, time_s: np.ndarray, mass_kg:
         Analog sample times (s).
     mass_kg : float, optional
         Body mass for the spike threshold.
+    channels : sequence of str, optional
+        Per plate, its analog channels holding non-finite samples
+        (:func:`gaitlib.io.forceplates.nonfinite_plate_channels`), named in the warning.
 
     Raises
     ------
@@ -283,9 +287,13 @@ def check_plates(plates: Sequence, *, path: object, time_s: np.ndarray, mass_kg:
                                   f"(sides must be {lo:g}–{hi:g} m; a corner unit slip?)")
         bad = ~(np.isfinite(p.force_N).all(axis=1) & np.isfinite(p.moment_Nm).all(axis=1))
         if bad.any():
-            first = float(time_s[np.flatnonzero(bad)[0]]) if len(time_s) == len(bad) else float("nan")
-            warnings.warn(f"{name}: {int(bad.sum())} non-finite analog sample(s) from {first:.3f} s: set to NaN "
-                          "(wrenches and moments are NaN there)", GaitlibWarning, stacklevel=3)
+            idx = np.flatnonzero(bad)
+            first, last = (float(time_s[idx[0]]), float(time_s[idx[-1]])) if len(time_s) == len(bad) else (np.nan,) * 2
+            chans = channels[p.index] if p.index < len(channels) and channels[p.index] else ""
+            warnings.warn(f"{name}: {int(bad.sum())} non-finite analog sample(s) from {first:.3f} s to {last:.3f} s"
+                          f"{f' in {chans}' if chans else ''}: set to NaN (wrenches and moments are NaN there; the "
+                          "plate contacts they touch are excluded from the plate-driven wrenches and the events "
+                          "there come from the kinematics)", GaitlibWarning, stacklevel=3)
             f, m = p.force_N.copy(), p.moment_Nm.copy()
             f[bad], m[bad] = np.nan, np.nan
             p = replace(p, force_N=f, moment_Nm=m)

@@ -102,6 +102,7 @@ __all__ = [
     "load_plates",
     "plate_axes",
     "plate_only_rotation",
+    "nonfinite_plate_channels",
     "plates_in_lab",
     "read_c3d_plates",
 ]
@@ -329,6 +330,25 @@ def _wrench_type3(raw: np.ndarray, a: float, b: float) -> tuple[np.ndarray, np.n
     m = np.column_stack([b * (fz1 + fz2 - fz3 - fz4), a * (-fz1 + fz2 + fz3 - fz4),
                          b * (-fx12 + fx34) + a * (fy14 - fy23)])
     return f, m
+
+
+def nonfinite_plate_channels(c3d: dict, n_plates: int) -> list[str]:
+    """For each of the first ``n_plates`` plates of an ezc3d-read file, its analog channels
+    that hold a non-finite sample, as ``"channel 3 (Force.Fz1)"`` joined by commas (``""``
+    when all are finite): named in the warning of :func:`gaitlib.io.checks.check_plates`."""
+    params = c3d["parameters"]
+    channel = np.asarray(param(params, "FORCE_PLATFORM", "CHANNEL", []), dtype=int)
+    if channel.ndim == 1:
+        channel = channel[:, None]
+    analogs = np.asarray(c3d["data"]["analogs"][0], dtype=float)
+    labels = list(param(params, "ANALOG", "LABELS", []) or [])
+    out = []
+    for k in range(n_plates):
+        chans = channel[:, k] if channel.ndim == 2 and k < channel.shape[1] else np.zeros(0, int)
+        bad = [int(c) for c in chans if 0 < c <= analogs.shape[0] and not np.isfinite(analogs[c - 1]).all()]
+        out.append(", ".join(f"channel {c}" + (f" ({labels[c - 1].strip()})" if c <= len(labels) else "")
+                             for c in bad))
+    return out
 
 
 def read_c3d_plates(c3d: dict, path: Path | str, *, length_factor: float) -> tuple[list[ForcePlate], float]:

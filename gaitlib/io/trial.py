@@ -55,7 +55,7 @@ from gaitlib.io.c3d import (
     scalar,
     unit_factor,
 )
-from gaitlib.io.forceplates import ForcePlate, plates_in_lab, read_c3d_plates
+from gaitlib.io.forceplates import ForcePlate, nonfinite_plate_channels, plates_in_lab, read_c3d_plates
 from gaitlib.protocols.protocol import available_protocols, load_protocol
 from gaitlib.io.checks import check_pelvis_height, check_plates
 
@@ -670,7 +670,7 @@ def load_trial(
         subject = _subject(params)
         n_an = len(plates[0].force_N)
         plates = check_plates(plates, path=path, time_s=first_frame / rate + np.arange(n_an) / analog_rate,
-                              mass_kg=subject.mass_kg)
+                              mass_kg=subject.mass_kg, channels=nonfinite_plate_channels(c3d, len(plates)))
 
     outputs: dict[str, tuple[str, np.ndarray, str]] = {}
     unit_tables = {"angle": ("ANGLE_UNITS", ANGLE_TO_RAD, "rad"), "force": ("FORCE_UNITS", FORCE_TO_N, "N"),

@@ -334,9 +334,13 @@ def _joint_rotations(model: pin.Model, q: np.ndarray, joints: Sequence[int]) -> 
 
 
 def rmse(reference: np.ndarray, value: np.ndarray, *, axis: int = 0) -> np.ndarray:
-    """Root-mean-square error, Eq. (4.7), ignoring NaN rows."""
+    """Root-mean-square error, Eq. (4.7), ignoring NaN rows (NaN, silently, where every row is NaN)."""
+    import warnings
+
     d = np.asarray(value, float) - np.asarray(reference, float)
-    return np.sqrt(np.nanmean(d**2, axis=axis))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # "Mean of empty slice" on an all-NaN column
+        return np.sqrt(np.nanmean(d**2, axis=axis))
 
 
 def torques_per_method(model: pin.Model, motion: Motion, sharing: dict, ida: IDAResult, *,

@@ -10,7 +10,7 @@ input checks               :func:`~gaitlib.kinetics.plates.check_plates_for`,
 protocol                   :func:`~gaitlib.protocols.protocol.resolve_protocol`,
                            :func:`~gaitlib.io.checks.check_lateral_medial`
 plates → feet              :func:`~gaitlib.kinetics.plates.assign_plates`,
-                           :func:`~gaitlib.kinetics.plates.shared_plate_contacts`
+                           :func:`~gaitlib.kinetics.plates.excluded_plate_windows`
 support phases             :func:`~gaitlib.motion.events.support_phases_of`
 subject's mass and height  :func:`~gaitlib.io.checks.check_subject` against
                            :func:`~gaitlib.kinetics.plate_driven.plate_weight_kg`
@@ -57,8 +57,8 @@ from gaitlib.kinetics.plates import (
     check_plates_for,
     foot_plate_wrenches,
     lowpass_plates,
+    excluded_plate_windows,
     measured_feet,
-    shared_plate_contacts,
 )
 from gaitlib.kinetics.plate_driven import DynamicResidual, dynamic_residual, plate_weight_kg, share_all
 from gaitlib.kinetics.sharing import (
@@ -228,7 +228,7 @@ def run_ida(
     resolved = resolve_protocol(trial, protocol)                          # protocols: labels → protocol
     check_lateral_medial(trial, resolved)                                 # io: left/right markers not swapped
     assignment = assign_plates(trial, methods) if has_plates else None    # kinetics: plate → foot, per contact
-    excluded = shared_plate_contacts(trial) if has_plates else ()         # kinetics: plates carrying both feet
+    excluded = excluded_plate_windows(trial) if has_plates else ()        # kinetics: plates carrying both feet, NaN
     phases = support_phases_of(trial, plate_timed=has_plates)             # motion: single / double supports
     check_subject(trial, mass_kg=mass_kg, height_m=height_m,              # io: mass, height, plates' weight
                   plate_weight=plate_weight_kg(trial, resolved.feet, phases, excluded=excluded) if has_plates else None)

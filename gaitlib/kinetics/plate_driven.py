@@ -158,7 +158,7 @@ class PlateDrivenResult(SharingResult):
     source: dict[str, np.ndarray] = field(default_factory=dict)
     noise: tuple[PlateNoise, ...] = ()
     partly_on_plate: dict[str, np.ndarray] = field(default_factory=dict)
-    #: Frames where every foot is in swing or wholly on plates: the plates then measure the
+    #: Frames where every foot is in swing or wholly on plates, every plate reading finite: the plates then measure the
     #: whole ground reaction (n,) bool, and the sum of all plates there (about the J1 ground point).
     ground_on_plates: np.ndarray | None = None
     plates_sum: Wrench | None = None
@@ -329,6 +329,10 @@ def share_by_plates(
     ground_on_plates = np.ones(n, dtype=bool)
     for s in SIDES:
         ground_on_plates &= swing[s] | on.whole[s]
+    for p in trial.plates:  # a plate's non-finite samples (zeroed by _floored) measure nothing
+        bad = ~np.isfinite(p.force_N).all(axis=1)
+        if bad.any():
+            ground_on_plates &= ~(np.interp(t + plate_lag_s, trial.analog_time_s, bad.astype(float)) > 0)
     plates_sum = Wrench(np.sum([w.force_N for w in measured], axis=0), np.sum([w.moment_Nm for w in measured], axis=0),
                         point)
     return PlateDrivenResult(method="plates", feet=wrench, shared=tuple(shared), skipped=(),

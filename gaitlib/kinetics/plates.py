@@ -21,6 +21,7 @@ __all__ = [
     "check_plates_for",
     "lowpass_plates",
     "measured_feet",
+    "excluded_plate_windows",
     "shared_plate_contacts",
     "plate_wrench",
     "NoPlatesError",
@@ -163,6 +164,15 @@ def shared_plate_contacts(trial: Trial) -> tuple[tuple[float, float], ...]:
     that plate, and no foot is plate-driven on it."""
     return tuple((c["start_s"], c["start_s"] + c["duration_s"])
                  for c in gevents.contact_table(trial) if c["shared"])
+
+
+def excluded_plate_windows(trial: Trial) -> tuple[tuple[float, float], ...]:
+    """The windows where no foot is plate-driven and no double support is shared by the
+    plates, ``(start_s, end_s)`` each: the contacts carrying both feet at once
+    (:func:`shared_plate_contacts`), then the spans where a plate's reading is unknown
+    (non-finite samples and the contacts they touch,
+    :func:`gaitlib.motion.events.nonfinite_plate_spans`; none on a clean file)."""
+    return shared_plate_contacts(trial) + gevents.nonfinite_plate_spans(trial)
 
 
 def measured_feet(trial: Trial, assignment: dict | None, t_s: np.ndarray, *, plate_lag_s: float = 0.0,

@@ -64,6 +64,7 @@ __all__ = [
     "detect_events_plates",
     "detect_foot_off_toe",
     "PlateContact",
+    "nonfinite_plate_spans",
     "plate_contacts",
     "plate_feet",
     "sacrum_markers",
@@ -135,7 +136,10 @@ class PlateContact:
     """A period during which one plate's vertical force exceeds the threshold.
 
     ``first``/``last`` are analog sample indices; ``side`` is the foot nearest the mean COP;
-    ``threshold_N`` the plate's contact threshold (:func:`plate_contacts`).
+    ``threshold_N`` the plate's contact threshold (:func:`plate_contacts`); ``masked``: the
+    contact holds or borders non-finite plate samples (a NaN block, masked on loading), so its
+    onset or end is unknown: it gives no plate event and is excluded from the plate-driven
+    wrenches (:func:`nonfinite_plate_spans`).
     """
 
     plate: int
@@ -143,6 +147,7 @@ class PlateContact:
     last: int
     side: str
     threshold_N: float = 20.0
+    masked: bool = False
 
 
 def plate_contacts(
@@ -180,6 +185,7 @@ def plate_contacts(
                 if b - a + 1 < min_len and a > 0 and b < len(loaded) - 1:
                     loaded[a:b + 1] = not value
         cop = plate.cop_m(threshold_N=plate_threshold)
+        bad = ~np.isfinite(plate.force_N).all(axis=1)
         for a, b in contiguous_runs(loaded):
             frames = np.clip(np.round(t_an[a:b + 1] * trial.marker_rate_hz).astype(int)
                              - trial.first_frame, 0, trial.n_frames - 1)
@@ -196,7 +202,9 @@ def plate_contacts(
             other = "left" if side == "right" else "right"
             if inside[side] < 0.5 <= inside[other]:  # the COP points at a foot that is not on the plate
                 side = other
-            out.append(PlateContact(plate=plate.index, first=a, last=b, side=side, threshold_N=plate_threshold))
+            masked = bool(bad[max(a - 1, 0):b + 2].any())
+            out.append(PlateContact(plate=plate.index, first=a, last=b, side=side, threshold_N=plate_threshold,
+                                    masked=masked))
     for s in SIDES:
         if not blind[s]:
             continue
@@ -211,6 +219,41 @@ def plate_contacts(
                       f"{len(blind[s])} plate contact(s) ({where}); the foot those contacts were given to "
                       "could not be checked against the markers", GaitlibWarning, stacklevel=2)
     return out
+
+
+def nonfinite_plate_spans(trial: Trial, *, threshold_N: float = 20.0, min_contact_s: float = 0.1,
+                          feet: FootMarkers | None = None) -> tuple[tuple[float, float], ...]:
+    """Where the plates' readings are unknown, ``(start_s, end_s)`` each, sorted: every run of
+    non-finite plate samples (masked on loading, :func:`gaitlib.io.checks.check_plates`),
+    widened to the whole of each contact it holds or borders (:attr:`PlateContact.masked`).
+    No plate event is taken there (the hybrid detector takes the kinematics' events) and no
+    foot is plate-driven there (:func:`gaitlib.kinetics.plates.excluded_plate_windows`).
+    Empty when every plate sample is finite."""
+    if not any((~np.isfinite(p.force_N)).any() for p in trial.plates):
+        return ()
+    return _nonfinite_spans(trial, plate_contacts(trial, threshold_N=threshold_N, min_contact_s=min_contact_s,
+                                                  feet=feet))
+
+
+def _nonfinite_spans(trial: Trial, contacts: Sequence[PlateContact]) -> tuple[tuple[float, float], ...]:
+    """:func:`nonfinite_plate_spans` from the trial's plate contacts already found."""
+    t = trial.analog_time_s
+    runs = {p.index: contiguous_runs(~np.isfinite(p.force_N).all(axis=1)) for p in trial.plates}
+    contacts = [c for c in contacts if c.masked]
+    spans = []
+    for k, rs in runs.items():
+        for a, b in rs:
+            for c in contacts:
+                if c.plate == k and c.first - 1 <= b and c.last + 1 >= a:
+                    a, b = min(a, c.first), max(b, c.last)
+            spans.append((float(t[a]), float(t[b])))
+    merged: list[tuple[float, float]] = []
+    for a, b in sorted(spans):
+        if merged and a <= merged[-1][1]:
+            merged[-1] = (merged[-1][0], max(b, merged[-1][1]))
+        else:
+            merged.append((a, b))
+    return tuple(merged)
 
 
 def _inside_fraction(plate, points_m: np.ndarray) -> float:
@@ -254,6 +297,8 @@ def detect_events_plates(
     t_an = trial.analog_time_s
     events: list[GaitEvent] = []
     for c in plate_contacts(trial, threshold_N=threshold_N, min_contact_s=min_contact_s, feet=feet):
+        if c.masked:  # onset or end hidden by non-finite samples
+            continue
         fz = trial.plates[c.plate].force_N[:, 2]
         if c.first > 0:
             events.append(_event(trial, _crossing_time(t_an, fz, c.first - 1, c.threshold_N), c.side, "foot_strike"))
@@ -290,8 +335,10 @@ def detect_events_hybrid(
        lies within ``search_s`` but further than ``window_s``: that foot touched the other
        plate first (it landed across the gap), so the kinematic time replaces the crossing.
     4. A kinematic event with no crossing within ``search_s`` is added, bias-corrected, where
-       a plate carries both feet at its time (the plates cannot see it); elsewhere the plates
-       saw no such event and it is dropped.
+       a plate carries both feet at its time, or where a plate's reading is unknown (a block
+       of non-finite samples and the contacts it touches, :func:`nonfinite_plate_spans`: those
+       contacts give no crossing) — the plates cannot see it there; elsewhere the plates saw
+       no such event and it is dropped.
 
     5. ``foot_off="toe"`` (default): every foot off is replaced by the toe-off criterion of
        Zeni et al. (2008) (:func:`detect_foot_off_toe`), with or without plates. A plate
@@ -362,9 +409,12 @@ def _hybrid_unload(trial: Trial, *, threshold_N: float, min_contact_s: float, fe
         return kinematic
     t_an = trial.analog_time_s
     n_an = len(t_an)
-    complete = [c.last - c.first for c in contacts if c.first > 0 and c.last < n_an - 1]
+    complete = [c.last - c.first for c in contacts if c.first > 0 and c.last < n_an - 1 and not c.masked]
     limit = shared_factor * float(np.median(complete or [c.last - c.first for c in contacts]))
-    shared = [c for c in contacts if c.last - c.first > limit]
+    shared = [c for c in contacts if c.last - c.first > limit and not c.masked]
+    # where a plate's reading is unknown (non-finite samples): the kinematics give the events
+    unknown = _nonfinite_spans(trial, contacts)
+    contacts = [c for c in contacts if not c.masked]
     crossings: list[GaitEvent] = []
     shared_starts: list[GaitEvent] = []  # the first foot on an unloaded plate: a clean strike
     for c in contacts:
@@ -399,8 +449,9 @@ def _hybrid_unload(trial: Trial, *, threshold_N: float, min_contact_s: float, fe
             out.append(x)
             crossings.append(x)
     for k in corrected:  # step 4
-        if near(k, crossings, 0.0) is None and any(
-                t_an[c.first] <= k.time_s <= t_an[c.last] for c in shared):
+        if near(k, crossings, 0.0) is None and (any(
+                t_an[c.first] <= k.time_s <= t_an[c.last] for c in shared) or any(
+                a <= k.time_s <= b for a, b in unknown)):
             out.append(k)
     return sorted(set(out), key=lambda e: (e.time_s, e.side))
 
