@@ -17,7 +17,7 @@ from gaitlib.motion import events
 from gaitlib.io.checks import check_subject, plate_weight_kg
 from gaitlib.apps.cli import main
 from gaitlib.core.errors import EventError, GaitlibError, GaitlibWarning, PlateAssignmentError, PlausibilityError
-from gaitlib.core.errors import ForcePlateError
+from gaitlib.core.errors import ForcePlateError, ParameterError
 from gaitlib.io.trial import load_trial
 from gaitlib.kinetics.plates import foot_plate_wrenches, plate_assignment
 
@@ -168,7 +168,8 @@ def test_sta_runs_when_the_plates_cannot_be_mapped_to_feet(trial):
         run_ida(dead, methods=("sta",))
     with pytest.raises(PlateAssignmentError, match="right foot"):
         run_ida(dead, methods=("cfp",), filter="none", mass_kg=mass)
-    res = run_ida(dead, methods=("sta",), filter="none", mass_kg=mass)
+    with pytest.warns(GaitlibWarning, match=r"forced mass 55\.3\d* kg .* from the 30\.8 kg the plates weigh"):
+        res = run_ida(dead, methods=("sta",), filter="none", mass_kg=mass)
     assert res.plates is None and np.isfinite(res.torques["sta"][200:1000]).all()
 
 
@@ -620,3 +621,155 @@ def test_protocol_parameter_without_any_source_names_the_param_option(capsys, tm
     assert rc == 2 and "pass --mass KG --height M --param leg_length_l=VALUE --param leg_length_r=VALUE" in err, err
     rc, err = _ida(capsys, path, tmp_path / "b", "--markerset", str(proto), "--mass", "74", "--height", "1.76")
     assert rc == 2 and "needs leg_length_l, leg_length_r" in err and "--param leg_length_r=VALUE" in err, err
+
+
+# --- issue 23, second pass: crashes and input validation ---------------------------------
+
+def _plate_nan(first: int, last: int | None):
+    """Fz of plate 1 (analog channel 3, Force.Fz1) NaN over samples [first, last) (None: the end)."""
+    def edit(a):
+        a[0, 2, first:last] = np.nan
+    return _analog(edit)
+
+
+@pytest.mark.parametrize("first, last, start_s, span", [
+    (620, 700, "1.060", (1.06, 1.804)),     # over the onset of plate 1's second contact (1.068 s)
+    (5000, 6000, "5.440", (5.44, 6.439)),   # 1 s: a whole contact hidden
+    (0, 100, "0.440", (0.44, 0.671)),       # the first 100 ms of the trial
+    (-100, None, "12.400", (11.269, 12.499)),  # the last 100 ms
+])
+def test_nan_in_a_plate_channel_is_masked_and_its_contacts_excluded(modified_c3d, trial, first, last, start_s, span):
+    """Formerly ``cannot convert float NaN to integer`` in refine_events_with_plates: now the
+    block is warned about with plate, channel and times, the contacts it touches give no plate
+    event (the kinematics give them: all 43 events within 20 ms of the clean trial's), and the
+    unknown span is excluded from the plate-driven wrenches and the plates' weight."""
+    from gaitlib.kinetics.plate_driven import plate_weight_kg as weigh
+    from gaitlib.kinetics.plates import excluded_plate_windows, shared_plate_contacts
+    from gaitlib.protocols.protocol import resolve_protocol
+
+    with pytest.warns(GaitlibWarning, match=rf"plate 1: {(last or 12060) - first % 12060} non-finite analog sample\(s\) "
+                                            rf"from {start_s} s to [\d.]+ s in channel 3 \(Force\.Fz1\): set to NaN"):
+        masked = load_trial(modified_c3d(_plate_nan(first, last)))
+    spans = events.nonfinite_plate_spans(masked)
+    assert len(spans) == 1 and spans[0] == pytest.approx(span, abs=1e-3)
+    assert excluded_plate_windows(masked) == shared_plate_contacts(masked) + spans
+    refined = events.refine_events_with_plates(masked)
+    rows = events.compare_events(refined, events.refine_events_with_plates(trial))
+    assert len(refined) == 43 and events.timing_error_summary(rows)["n_missed"] == 0
+    assert events.timing_error_summary(rows)["max"] < 20.0
+    feet = resolve_protocol(masked, None).feet
+    weighed, _ = weigh(masked, feet, events.support_phases_of(masked, plate_timed=True),
+                       excluded=excluded_plate_windows(masked))
+    assert weighed == pytest.approx(55.8, abs=0.3)
+
+
+def test_nan_at_a_contact_onset_runs_through_the_cli(capsys, tmp_path, modified_c3d):
+    with pytest.warns(GaitlibWarning, match="channel 3"):
+        rc = main(["ida", str(modified_c3d(_plate_nan(620, 700))), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 0 and "Traceback" not in err, err
+    assert "1 span(s) where a plate's reading is unknown (non-finite samples and the contacts they touch: " \
+           "1.06–1.80 s) excluded" in err, err
+    assert "6 plate contact(s) carry both feet at once" in err
+    summary = __import__("json").loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["dynamic_residual"]["n_frames"] == 1198  # the 8 NaN frames measure nothing
+
+
+def _event_times(edit):
+    def f(c):
+        t = c["parameters"]["EVENT"]["TIMES"]["value"]
+        c["parameters"]["EVENT"]["TIMES"]["value"] = edit(t.copy())
+    return f
+
+
+def test_one_nan_event_time_is_dropped_with_a_warning(modified_c3d, trial):
+    def nan4(t):
+        t[1, 3] = np.nan
+        return t
+
+    with pytest.warns(GaitlibWarning, match=r"EVENT:TIMES of event 4 \(Left Foot Off\) is nan, not a time: that "
+                                            "event is dropped"):
+        got = load_trial(modified_c3d(_event_times(nan4)))
+    assert len(got.events) == len(trial.events) - 1
+    assert all(np.isfinite(e.time_s) for e in got.events)
+    events.refine_events_with_plates(got)  # formerly: cannot convert float NaN to integer
+
+
+def test_event_times_with_one_row_is_one_line(capsys, tmp_path, modified_c3d):
+    rc, err = _ida(capsys, modified_c3d(_event_times(lambda t: t[1:2])), tmp_path / "o")
+    assert rc == 2 and "EVENT:TIMES has shape (1, 43); the C3D guide stores 2 × N (minutes, seconds)" in err, err
+
+
+@pytest.mark.parametrize("hz", ["50", "1000"])
+def test_butterworth_cutoff_above_nyquist_refused_after_loading(capsys, tmp_path, trial_file, hz):
+    rc, err = _ida(capsys, trial_file, tmp_path / "o", "--filter", f"butterworth:{hz}")
+    assert rc == 2 and f"filter 'butterworth:{hz}': the Butterworth cut-off {hz} Hz must lie below the marker " \
+                       "rate's Nyquist frequency 50 Hz (100 Hz markers of" in err, err
+    assert "marker protocol" not in capsys.readouterr().err  # refused before anything is computed
+
+
+@pytest.mark.parametrize("hz", ["inf", "nan", "-inf"])
+def test_butterworth_cutoff_not_finite_refused_by_the_parser(capsys, tmp_path, trial_file, hz):
+    from gaitlib.motion.markers import parse_filter
+
+    with pytest.raises(ParameterError, match="must be a positive finite number of Hz"):
+        parse_filter(f"butterworth:{hz}")
+    rc, err = _ida(capsys, trial_file, tmp_path / "o", "--filter", f"butterworth:{hz}")
+    assert rc == 2 and "positive finite number of Hz" in err, err
+
+
+def test_directory_or_device_as_input_is_a_gaitlib_error(capsys, tmp_path):
+    from gaitlib.core.errors import C3DFileError
+
+    with pytest.raises(C3DFileError, match="is a directory, not a C3D file") as info:
+        load_trial(tmp_path)
+    assert isinstance(info.value, GaitlibError) and isinstance(info.value, FileNotFoundError)
+    with pytest.raises(C3DFileError, match="is not a regular file .*not a C3D file"):
+        load_trial("/dev/null")
+    with pytest.raises(C3DFileError, match="C3D file not found"):
+        load_trial(tmp_path / "nope.c3d")
+    rc, err = _ida(capsys, "/dev/null", tmp_path / "o")
+    assert rc == 2 and err == "gaitlib ida: /dev/null: is not a regular file (a device or pipe?), not a C3D file", err
+
+
+def test_unknown_param_name_is_refused_with_the_valid_ones(capsys, tmp_path, trial_file):
+    rc, err = _ida(capsys, trial_file, tmp_path / "o", "--param", "nosuch=1")
+    assert rc == 2 and err == ("gaitlib ida: --param nosuch: not a parameter of protocol hbm2; valid: lumbar_dx, "
+                               "lumbar_dz and the thesis Table 3.2 measurements A1…A20"), err
+
+
+def test_known_param_names_pass_the_check(trial):
+    from gaitlib.apps.ida_command import _check_parameter_names
+    from gaitlib.protocols.protocol import resolve_protocol
+
+    resolved = resolve_protocol(trial, None)
+    _check_parameter_names(resolved, {"lumbar_dx": 0.01, "A5": 0.49, "A20": 0.1})
+    with pytest.raises(ParameterError, match="--param A21, knee_width_r: not a parameter of protocol hbm2"):
+        _check_parameter_names(resolved, {"A21": 1.0, "knee_width_r": 0.1})
+
+
+def test_point_frames_disagreeing_with_the_header_is_named(tmp_path, trial_file):
+    import shutil
+
+    from tests.conftest import patch_c3d_parameter
+
+    path = tmp_path / "frames500.c3d"
+    shutil.copyfile(trial_file, path)
+    path.chmod(0o644)
+    patch_c3d_parameter(path, "POINT", "FRAMES", [500])
+    with pytest.warns(GaitlibWarning, match=r"POINT:FRAMES 500 disagrees with the header's 1206 frames \(45–1250\): "
+                                            r"500 frames read, as POINT:FRAMES says"):
+        got = load_trial(path)
+    assert got.n_frames == 500
+
+
+def test_forced_mass_disagreeing_with_the_plates_is_warned(trial):
+    weighed = plate_weight_kg(trial)
+    with pytest.warns(GaitlibWarning, match=r"forced mass 80 kg \(--mass\) differs by 43 % \(more than 15 %\) from the 55\.8 kg the "
+                                            r"plates weigh on 10 whole strides .*; 80 kg used as forced"):
+        check_subject(trial, mass_kg=80.0, plate_weight=(weighed, "10 whole strides (…)"))
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_subject(trial, mass_kg=60.0, plate_weight=(weighed, "10 whole strides"))  # 8 %: silent

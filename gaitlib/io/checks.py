@@ -99,7 +99,8 @@ def check_subject(trial, *, mass_kg: float | None = None, height_m: float | None
     trial : Trial
     mass_kg, height_m : float, optional
         Values given by the caller (e.g. ``--mass``): they override the file's; a given mass
-        is *forced*: only its human range is checked, not its agreement with the plates.
+        is *forced*: only its human range is refused; its disagreement with the plates' weight
+        by more than ``ranges.mass_tolerance`` is a :class:`GaitlibWarning` naming both.
     ranges : HumanRanges
     plate_weight : (float or None, str), optional
         The body mass the plates weigh and on which windows
@@ -134,6 +135,14 @@ def check_subject(trial, *, mass_kg: float | None = None, height_m: float | None
                 hint = " (a value in m stored in the file's mm field?)" if not given else ""
             raise PlausibilityError(f"{source}: subject {what} {value:g} {unit} is outside the human range "
                                     f"{lo:g}–{hi:g} {unit}{hint}{scale if what == 'mass' else ''}")
+    if mass_kg is not None and weighed is not None:
+        rel = abs(mass_kg - weighed) / weighed
+        if rel > ranges.mass_tolerance:
+            import warnings
+
+            warnings.warn(f"{path}: forced mass {mass_kg:g} kg (--mass) differs by {100 * rel:.0f} % (more than "
+                          f"{100 * ranges.mass_tolerance:.0f} %) from the {weighed:.1f} kg the plates weigh on "
+                          f"{windows}; {mass_kg:g} kg used as forced", GaitlibWarning, stacklevel=1)
     if mass_kg is None and weighed is not None and trial.subject.mass_kg is not None:
         rel = abs(trial.subject.mass_kg - weighed) / weighed
         if rel > ranges.mass_tolerance:
@@ -224,7 +233,8 @@ SPIKE_BODY_WEIGHTS = 5.0
 SPIKE_FORCE_N = 10000.0
 
 
-def check_plates(plates: Sequence, *, path: object, time_s: np.ndarray, mass_kg: float | None = None) -> list:
+def check_plates(plates: Sequence, *, path: object, time_s: np.ndarray, mass_kg: float | None = None,
+                 channels: Sequence[str] = ()) -> list:
     """Check force plates in lab axes (Z up) right after loading; return them with non-finite
     samples set to NaN.
 
@@ -249,6 +259,9 @@ def check_plates(plates: Sequence, *, path: object, time_s: np.ndarray, mass_kg:
         Analog sample times (s).
     mass_kg : float, optional
         Body mass for the spike threshold.
+    channels : sequence of str, optional
+        Per plate, its analog channels holding non-finite samples
+        (:func:`gaitlib.io.forceplates.nonfinite_plate_channels`), named in the warning.
 
     Raises
     ------
@@ -274,9 +287,13 @@ def check_plates(plates: Sequence, *, path: object, time_s: np.ndarray, mass_kg:
                                   f"(sides must be {lo:g}–{hi:g} m; a corner unit slip?)")
         bad = ~(np.isfinite(p.force_N).all(axis=1) & np.isfinite(p.moment_Nm).all(axis=1))
         if bad.any():
-            first = float(time_s[np.flatnonzero(bad)[0]]) if len(time_s) == len(bad) else float("nan")
-            warnings.warn(f"{name}: {int(bad.sum())} non-finite analog sample(s) from {first:.3f} s: set to NaN "
-                          "(wrenches and moments are NaN there)", GaitlibWarning, stacklevel=3)
+            idx = np.flatnonzero(bad)
+            first, last = (float(time_s[idx[0]]), float(time_s[idx[-1]])) if len(time_s) == len(bad) else (np.nan,) * 2
+            chans = channels[p.index] if p.index < len(channels) and channels[p.index] else ""
+            warnings.warn(f"{name}: {int(bad.sum())} non-finite analog sample(s) from {first:.3f} s to {last:.3f} s"
+                          f"{f' in {chans}' if chans else ''}: set to NaN (wrenches and moments are NaN there; the "
+                          "plate contacts they touch are excluded from the plate-driven wrenches and the events "
+                          "there come from the kinematics)", GaitlibWarning, stacklevel=3)
             f, m = p.force_N.copy(), p.moment_Nm.copy()
             f[bad], m[bad] = np.nan, np.nan
             p = replace(p, force_N=f, moment_Nm=m)
