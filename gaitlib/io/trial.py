@@ -197,6 +197,23 @@ class Trial:
         ratio = self.analog_rate_hz / self.marker_rate_hz
         return (self.first_frame * ratio + np.arange(n)) / self.analog_rate_hz
 
+    @property
+    def reference_point_m(self) -> np.ndarray:
+        """A point of the trial's own set-up about which positions are filtered and smoothed,
+        shape (3,), m: the centre of the plates' corners (a point of the floor in the middle of
+        the plates), or, without plates, the median per lab axis of every marker sample.
+
+        It moves with the trial (markers and plates translated by d: it moves by d), so the
+        filters and splines that use it give joint moments that do not depend on where the lab
+        put its origin (SSA is not translation-equivariant, and FITPACK loses digits far from
+        the origin). On a lab whose plates are centred on the origin (the treadmill trial) it
+        is exactly zero, and results are bit for bit those of filtering lab coordinates."""
+        if self.plates:
+            return np.mean(np.concatenate([np.asarray(p.corners_m, dtype=np.float64) for p in self.plates]), axis=0)
+        x = np.asarray(self.markers_m, dtype=np.float64).reshape(-1, 3)
+        ok = np.isfinite(x).all(axis=1)
+        return np.median(x[ok], axis=0) if ok.any() else np.zeros(3)
+
     def marker(self, label: str) -> np.ndarray:
         """Trajectory of one marker, shape (n_frames, 3), in m."""
         try:

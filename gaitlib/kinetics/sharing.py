@@ -50,6 +50,7 @@ from gaitlib.protocols.protocol import ResolvedProtocol
 __all__ = [
     "clamp_methods",
     "foot_supports",
+    "floor_height_m",
     "supports_for_methods",
     "share_methods",
     "STA_K1",
@@ -616,8 +617,17 @@ def foot_supports(trial: Trial, protocol: ResolvedProtocol, t_s: np.ndarray, *,
                 raise ParameterError(f"{trial.path}: marker {label} of the {side} foot is never seen; "
                                  "run_ida(support_clamp=False) skips the support clamp")
             markers.append(np.column_stack([np.interp(t_s, trial.time_s[ok], x[ok, k]) for k in range(3)]))
-        out[side] = foot_support(markers[0], markers[1], height)
+        out[side] = foot_support(markers[0], markers[1], height, floor_z_m=floor_height_m(trial))
     return out
+
+
+def floor_height_m(trial: Trial) -> float:
+    """Height of the floor the feet press on (m, lab Z): the median height of the plates'
+    corners, or 0 (the lab floor) for a trial without plates. With plates it moves with the
+    trial, so the support clamp does not depend on the height of the lab origin (issue 23)."""
+    if not trial.plates:
+        return 0.0
+    return float(np.median(np.concatenate([p.corners_m[:, 2] for p in trial.plates])))
 
 
 def supports_for_methods(trial: Trial, protocol: ResolvedProtocol, t_s: np.ndarray, methods: Sequence[str], *,

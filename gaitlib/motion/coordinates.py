@@ -9,7 +9,7 @@ splines: :func:`smooth_coordinates`); and back to Pinocchio's (q, v, a) from z, 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -143,24 +143,39 @@ class Motion:
 
 
 def smooth_coordinates(t_s: np.ndarray, z: np.ndarray, *, filter: str = "ssa", ssa: dict | None = None,
-                       spline_rmse_tolerance: float = 1e-5) -> SplineTrajectory:
+                       spline_rmse_tolerance: float = 1e-5,
+                       reference_m: np.ndarray | None = None) -> SplineTrajectory:
     """The offline smoothing of the independent coordinates (thesis Section 4.3.2): SSA
     again on z when the marker filter is ``"ssa"`` (options ``ssa``, default
     :func:`gaitlib.motion.signal.thesis_ssa_at` the rate of ``t_s``: the thesis's window of 0.1 s), then quintic smoothing splines within
-    ``spline_rmse_tolerance`` (m and rad) whose analytic derivatives give ż and z̈."""
+    ``spline_rmse_tolerance`` (m and rad) whose analytic derivatives give ż and z̈. The root
+    position is filtered and fitted relative to ``reference_m`` (3,) m (default: the lab origin,
+    as before issue 23; :func:`gaitlib.kinetics.pipeline.run_ida` passes
+    :attr:`gaitlib.io.trial.Trial.reference_point_m`), added back in
+    :meth:`~gaitlib.motion.signal.SplineTrajectory.position`, so that neither depends on where
+    the lab origin is."""
     if ssa is None:
         dt = np.diff(np.asarray(t_s, dtype=float))
         opts = thesis_ssa_at(1.0 / float(np.median(dt))) if dt.size else dict(THESIS_SSA)
     else:
         opts = dict(ssa)
-    zf = ssa_filter(z, **opts).filtered if opts and parse_filter(filter)[0] == "ssa" else z
-    return fit_spline(t_s, zf, rmse_tolerance=spline_rmse_tolerance)
+    # The root position is smoothed about the trial's median root position, not the lab origin
+    # (SSA is not translation-equivariant; FITPACK loses digits far from the origin): issue 23.
+    z = np.asarray(z, dtype=np.float64)
+    ref = np.zeros(z.shape[1:])
+    if reference_m is not None:
+        ref[:3] = np.asarray(reference_m, dtype=np.float64).reshape(3)
+    zc = z - ref
+    zf = ssa_filter(zc, **opts).filtered if opts and parse_filter(filter)[0] == "ssa" else zc
+    return replace(fit_spline(t_s, zf, rmse_tolerance=spline_rmse_tolerance), reference=ref)
 
 
 def smooth_motion(model: pin.Model, t_s: np.ndarray, q: np.ndarray, *, filter: str = "ssa", ssa: dict | None = None,
-                  spline_rmse_tolerance: float = 1e-5) -> tuple[SplineTrajectory, Motion]:
+                  spline_rmse_tolerance: float = 1e-5,
+                  reference_m: np.ndarray | None = None) -> tuple[SplineTrajectory, Motion]:
     """The consistent configurations ``q`` (n, nq) at times ``t_s`` (s) → independent
-    coordinates z → :func:`smooth_coordinates` → (q, v, a) at the same times (Section 4.3.2).
+    coordinates z → :func:`smooth_coordinates` (root position about ``reference_m``) → (q, v, a)
+    at the same times (Section 4.3.2).
 
     Returns
     -------
@@ -169,6 +184,7 @@ def smooth_motion(model: pin.Model, t_s: np.ndarray, q: np.ndarray, *, filter: s
         the motion at ``t_s``.
     """
     z = independent_coordinates(model, q)
-    spline = smooth_coordinates(t_s, z, filter=filter, ssa=ssa, spline_rmse_tolerance=spline_rmse_tolerance)
+    spline = smooth_coordinates(t_s, z, filter=filter, ssa=ssa, spline_rmse_tolerance=spline_rmse_tolerance,
+                                reference_m=reference_m)
     qs, v, a = state_from_independent(model, spline.position(t_s), spline.velocity(t_s), spline.acceleration(t_s))
     return spline, Motion(t_s, qs, v, a)

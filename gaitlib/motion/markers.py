@@ -93,7 +93,8 @@ def marker_cutoffs(markers: Mapping[str, np.ndarray], *, rate_hz: float) -> dict
 
 def filter_markers(markers: Mapping[str, np.ndarray], *, filter: str | None, rate_hz: float,
                    ssa: Mapping[str, int] | None = None,
-                   cutoffs_hz: Mapping[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+                   cutoffs_hz: Mapping[str, np.ndarray] | None = None,
+                   reference_m: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Filter marker trajectories (n, 3) with the chosen filter (:func:`parse_filter`), each
     contiguous run of valid frames on its own (gaps stay NaN; runs too short to filter are
     kept raw).
@@ -101,11 +102,21 @@ def filter_markers(markers: Mapping[str, np.ndarray], *, filter: str | None, rat
     With ``filter="auto"`` each coordinate is low-passed at its own cut-off: ``cutoffs_hz``
     (name → (3,) Hz, as :func:`marker_cutoffs` returns) or, without it, the ones
     :func:`marker_cutoffs` chooses.
+
+    The markers are filtered as ``x − reference_m`` and ``reference_m`` (3,) is added back
+    (default: the lab origin). Pass a point of the trial, as :func:`joint_targets` does
+    (:attr:`gaitlib.io.trial.Trial.reference_point_m`), for a result that does not depend on
+    where the lab put its origin: SSA is not translation-equivariant.
     """
     kind, hz = parse_filter(filter)
     if kind == "none" or not markers:
         return dict(markers)
     stacked = np.stack(list(markers.values()), axis=1)
+    # Filter about a point of the trial, not the lab origin: SSA is not translation-equivariant
+    # (its leading components follow the offset of each series), so without this the result
+    # would depend on where the lab put its origin (issue 23).
+    ref = np.zeros(3) if reference_m is None else np.asarray(reference_m, dtype=np.float64).reshape(3)
+    stacked = stacked - ref
     if kind == "auto":
         cut = marker_cutoffs(markers, rate_hz=rate_hz) if cutoffs_hz is None else cutoffs_hz
         filt = butterworth_filter_columns(stacked, np.stack([np.asarray(cut[k], float) for k in markers]), rate_hz)
@@ -114,6 +125,7 @@ def filter_markers(markers: Mapping[str, np.ndarray], *, filter: str | None, rat
         filt = ssa_filter_runs(stacked, **opts) if opts else stacked
     else:
         filt = butterworth_filter_runs(stacked, hz, rate_hz)
+    filt = filt + ref
     return {k: filt[:, i] for i, k in enumerate(markers)}
 
 
@@ -127,6 +139,7 @@ def joint_targets(
     params: Mapping[str, float] | None = None,
     mass_kg: float | None = None,
     height_m: float | None = None,
+    reference_m: np.ndarray | None = None,
 ) -> tuple[Targets, JointCentres]:
     """Joint centres and segment axes of the trial from filtered markers (Section 4.3.1).
 
@@ -147,6 +160,10 @@ def joint_targets(
     params : mapping, optional
         Subject parameters overriding the C3D ``PROCESSING`` values
         (:func:`gaitlib.body.subject.protocol_parameters`).
+    reference_m : ndarray, shape (3,), optional
+        Point about which the markers are filtered (:func:`filter_markers`); default the
+        trial's :attr:`~gaitlib.io.trial.Trial.reference_point_m` (pass the whole trial's for
+        a window cut out of it).
 
     Returns
     -------
@@ -159,7 +176,8 @@ def joint_targets(
     cutoffs = None
     if parse_filter(filter)[0] == "auto":
         cutoffs = marker_cutoffs(raw, rate_hz=trial.marker_rate_hz)
-    markers = filter_markers(raw, filter=filter, rate_hz=trial.marker_rate_hz, ssa=ssa, cutoffs_hz=cutoffs)
+    markers = filter_markers(raw, filter=filter, rate_hz=trial.marker_rate_hz, ssa=ssa, cutoffs_hz=cutoffs,
+                             reference_m=trial.reference_point_m if reference_m is None else reference_m)
     height = trial.subject.require_height() if height_m is None else float(height_m)
     if resolved.protocol.builder == "trial_template":
         if lumbar_dz_m is None:

@@ -426,12 +426,18 @@ class SplineTrajectory:
     t_start_s: float
     t_end_s: float
     rmse: np.ndarray  # residual RMSE of each coordinate at the samples
+    #: Added to :meth:`position` when the splines were fitted to ``x − reference`` (a point of
+    #: the trial rather than the lab origin, so that FITPACK works on small numbers wherever
+    #: the origin is), shape ``coordinate_shape``; None: nothing added.
+    reference: np.ndarray | None = None
 
     def _eval(self, t: np.ndarray, nu: int) -> np.ndarray:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         if t.min() < self.t_start_s - 1e-9 or t.max() > self.t_end_s + 1e-9:
             raise ValueError(f"times outside the fitted span [{self.t_start_s}, {self.t_end_s}] s")
         out = np.column_stack([spl(t, nu=nu) for spl in self.splines])
+        if nu == 0 and self.reference is not None:
+            out = out + np.asarray(self.reference, dtype=float).reshape(-1)
         return out.reshape(len(t), *self.coordinate_shape)
 
     def position(self, t: np.ndarray) -> np.ndarray:
