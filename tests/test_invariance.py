@@ -96,3 +96,44 @@ def test_treadmill_reference_point_is_the_lab_origin(trial):
     assert np.array_equal(trial.reference_point_m, np.zeros(3))
     d = np.array([5.0, 0.0, 1.0])
     np.testing.assert_allclose(moved(trial, shift_m=d).reference_point_m, d, atol=0)
+
+
+def max_change_off_sta(a, b) -> dict[str, float]:
+    """:func:`max_change` leaving out, for the plate-driven method, the frames where a foot's
+    wrench comes from STA (see :func:`test_rotation_about_vertical_leaves_joint_moments`)."""
+    out = max_change(a, b)
+    src = a.sharing["plates"].source
+    assert all(np.array_equal(np.asarray(src[s]), np.asarray(b.sharing["plates"].source[s])) for s in src)
+    sta = np.zeros(len(a.torques["plates"]), dtype=bool)
+    for s in src:
+        sta |= np.asarray(src[s]) == "sta"
+    d = np.abs(a.torques["plates"][~sta, 6:] - b.torques["plates"][~sta, 6:])
+    out["plates"] = float(np.nanmax(d))
+    return out
+
+
+@pytest.mark.parametrize("deg", [30.0, 90.0])
+def test_rotation_about_vertical_leaves_joint_moments(trial, reference, deg):
+    """Turned about the vertical (with the plates): CFP, and the plate-driven method wherever
+    its feet are measured or shared by CFP, give the same joint moments. The STA frames of the
+    plate-driven method are left out: STA (thesis Eq. 4.12–4.13, Ren et al. 2008) decays the
+    anteroposterior, vertical and mediolateral components by different laws, taken along the
+    lab axes, which the library's convention makes X forward (``gaitlib/__init__.py``; the
+    walking direction is found when the file is read): a trial turned after loading breaks
+    that convention, and its STA frames legitimately differ."""
+    filt, base = reference
+    res = run_ida(moved(trial, rotation=rotation_about_vertical(deg)), methods=METHODS, filter=filt)
+    change = max_change_off_sta(base, res)
+    assert max(change.values()) <= TOLERANCE_NM, f"filter {filt}, {deg}°: {change} N·m"
+
+
+def test_reference_axes_turn_with_the_plates(trial):
+    """Exactly the lab axes on the treadmill (so its results stay bit for bit); turned with
+    the trial, up to a multiple of 90° (which only swaps and negates coordinates)."""
+    assert np.array_equal(trial.reference_axes, np.eye(3))
+    for deg in (30.0, 90.0, -170.0):
+        R = rotation_about_vertical(deg)
+        A = moved(trial, rotation=R).reference_axes
+        rel = A.T @ R  # R·I·Q = A for some 90° turn Q
+        assert np.allclose(np.abs(rel), np.round(np.abs(rel)), atol=1e-12)
+        assert np.allclose(rel @ rel.T, np.eye(3), atol=1e-12)

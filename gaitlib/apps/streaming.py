@@ -1073,7 +1073,7 @@ class StreamingIDA:
             raise StreamError(f"{trial.path}: streaming CFP needs at least two force plates (one under each foot "
                               f"in double support), found {len(trial.plates)}")
         window = replace(trial, markers_m=trial.markers_m[:n], plates=(), events=())
-        targets, centres = joint_targets(window, reference_m=trial.reference_point_m)  # filtered as offline
+        targets, centres = joint_targets(window, reference_m=trial.reference_point_m, axes=trial.reference_axes)  # filtered as offline
         subject = fit_subject_model(window, targets, centres)
         cons = solve_consistency(subject.model, targets, subject.targets)
         low = trial.plates_at_marker_rate()

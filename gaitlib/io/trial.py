@@ -214,6 +214,30 @@ class Trial:
         ok = np.isfinite(x).all(axis=1)
         return np.median(x[ok], axis=0) if ok.any() else np.zeros(3)
 
+    @property
+    def reference_axes(self) -> np.ndarray:
+        """Axes of the trial's own set-up, columns in lab coordinates, shape (3, 3): the edges of
+        the first plate made horizontal — of its four horizontal edge directions the one nearest
+        lab X, the one 90° to its left — and lab Z; the lab axes for a trial without plates.
+
+        Per-coordinate filters and splines (SSA, residual analysis, FITPACK's knots) work along
+        these axes, so that turning the whole trial about the vertical does not change the joint
+        moments: the axes turn with the plates (when the turn makes another edge the nearest to
+        X, the axes differ by a multiple of 90°, which only swaps and negates coordinates, to
+        which those filters are indifferent). On a lab whose plates are aligned with its axes
+        (the treadmill trial) they are exactly the lab axes, and results are bit for bit those of
+        filtering lab coordinates."""
+        if not self.plates:
+            return np.eye(3)
+        x = np.asarray(self.plates[0].rotation, dtype=np.float64)[:2, 0].copy()
+        n = float(np.hypot(x[0], x[1]))
+        if not n > 1e-9:
+            return np.eye(3)
+        x /= n
+        candidates = [(x[0], x[1]), (-x[1], x[0]), (-x[0], -x[1]), (x[1], -x[0])]
+        u = max(candidates, key=lambda c: c[0])
+        return np.array([[u[0], -u[1], 0.0], [u[1], u[0], 0.0], [0.0, 0.0, 1.0]])
+
     def marker(self, label: str) -> np.ndarray:
         """Trajectory of one marker, shape (n_frames, 3), in m."""
         try:

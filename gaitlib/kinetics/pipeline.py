@@ -241,7 +241,7 @@ def run_ida(
     cons = solve_consistency(subject.model, targets, subject.targets)     # motion: consistent q per frame
     spline, motion = smooth_motion(subject.model, trial.time_s, cons.q, filter=filter, ssa=ssa,
                                    spline_rmse_tolerance=spline_rmse_tolerance,
-                                   reference_m=trial.reference_point_m)  # motion: z → splines → q, v, a
+                                   reference_m=trial.reference_point_m, axes=trial.reference_axes)  # motion: z → splines → q, v, a
     ida = inverse_dynamics(subject.model, motion)                         # kinetics: G̃ (RNEA)
     feet = measured_feet(trial, assignment, motion.t_s, plate_lag_s=plate_lag_s, excluded=excluded)  # kinetics
     sharing = share_all(trial, ida, motion, subject.model, feet.wrenches, phases, methods=methods,

@@ -144,7 +144,8 @@ class Motion:
 
 def smooth_coordinates(t_s: np.ndarray, z: np.ndarray, *, filter: str = "ssa", ssa: dict | None = None,
                        spline_rmse_tolerance: float = 1e-5,
-                       reference_m: np.ndarray | None = None) -> SplineTrajectory:
+                       reference_m: np.ndarray | None = None,
+                       axes: np.ndarray | None = None) -> SplineTrajectory:
     """The offline smoothing of the independent coordinates (thesis Section 4.3.2): SSA
     again on z when the marker filter is ``"ssa"`` (options ``ssa``, default
     :func:`gaitlib.motion.signal.thesis_ssa_at` the rate of ``t_s``: the thesis's window of 0.1 s), then quintic smoothing splines within
@@ -153,7 +154,11 @@ def smooth_coordinates(t_s: np.ndarray, z: np.ndarray, *, filter: str = "ssa", s
     as before issue 23; :func:`gaitlib.kinetics.pipeline.run_ida` passes
     :attr:`gaitlib.io.trial.Trial.reference_point_m`), added back in
     :meth:`~gaitlib.motion.signal.SplineTrajectory.position`, so that neither depends on where
-    the lab origin is."""
+    the lab origin is; with ``axes`` (3, 3), columns in lab coordinates (default the lab axes;
+    ``run_ida`` passes :attr:`~gaitlib.io.trial.Trial.reference_axes`), its coordinates along
+    those axes are the ones filtered and fitted, and the splines are of the root position in
+    those axes (:attr:`~gaitlib.motion.signal.SplineTrajectory.axes` turns them back), so that
+    turning the trial about the vertical does not change the knots either."""
     if ssa is None:
         dt = np.diff(np.asarray(t_s, dtype=float))
         opts = thesis_ssa_at(1.0 / float(np.median(dt))) if dt.size else dict(THESIS_SSA)
@@ -166,15 +171,31 @@ def smooth_coordinates(t_s: np.ndarray, z: np.ndarray, *, filter: str = "ssa", s
     if reference_m is not None:
         ref[:3] = np.asarray(reference_m, dtype=np.float64).reshape(3)
     zc = z - ref
+    A = None if axes is None else np.asarray(axes, dtype=np.float64).reshape(3, 3)
+    if A is not None:
+        zc[:, :3] = zc[:, :3] @ A
+        # a turn θ about the vertical adds θ to every segment's γ (S = Sγ·Sβ·Sα, γ about Z);
+        # SSA is not shift-equivariant, so γ is smoothed about the axes' heading plus the
+        # multiple of 90° nearest the segment's median heading (zero on a lab whose plates are
+        # aligned with its axes and a subject walking along one of them)
+        heading = float(np.arctan2(A[1, 0], A[0, 0]))
+        quarter = 0.5 * np.pi
+        for col in range(5, z.shape[1], 3):
+            g = z[np.isfinite(z[:, col]), col]
+            if g.size:
+                ref[col] = heading + quarter * np.round((np.median(g) - heading) / quarter)
+        zc[:, 5::3] = z[:, 5::3] - ref[5::3]
     zf = ssa_filter(zc, **opts).filtered if opts and parse_filter(filter)[0] == "ssa" else zc
-    return replace(fit_spline(t_s, zf, rmse_tolerance=spline_rmse_tolerance), reference=ref)
+    return replace(fit_spline(t_s, zf, rmse_tolerance=spline_rmse_tolerance), reference=ref, axes=A)
 
 
 def smooth_motion(model: pin.Model, t_s: np.ndarray, q: np.ndarray, *, filter: str = "ssa", ssa: dict | None = None,
                   spline_rmse_tolerance: float = 1e-5,
-                  reference_m: np.ndarray | None = None) -> tuple[SplineTrajectory, Motion]:
+                  reference_m: np.ndarray | None = None,
+                  axes: np.ndarray | None = None) -> tuple[SplineTrajectory, Motion]:
     """The consistent configurations ``q`` (n, nq) at times ``t_s`` (s) → independent
-    coordinates z → :func:`smooth_coordinates` (root position about ``reference_m``) → (q, v, a)
+    coordinates z → :func:`smooth_coordinates` (root position about ``reference_m``, along
+    ``axes``) → (q, v, a)
     at the same times (Section 4.3.2).
 
     Returns
@@ -185,6 +206,6 @@ def smooth_motion(model: pin.Model, t_s: np.ndarray, q: np.ndarray, *, filter: s
     """
     z = independent_coordinates(model, q)
     spline = smooth_coordinates(t_s, z, filter=filter, ssa=ssa, spline_rmse_tolerance=spline_rmse_tolerance,
-                                reference_m=reference_m)
+                                reference_m=reference_m, axes=axes)
     qs, v, a = state_from_independent(model, spline.position(t_s), spline.velocity(t_s), spline.acceleration(t_s))
     return spline, Motion(t_s, qs, v, a)

@@ -94,19 +94,23 @@ def marker_cutoffs(markers: Mapping[str, np.ndarray], *, rate_hz: float) -> dict
 def filter_markers(markers: Mapping[str, np.ndarray], *, filter: str | None, rate_hz: float,
                    ssa: Mapping[str, int] | None = None,
                    cutoffs_hz: Mapping[str, np.ndarray] | None = None,
-                   reference_m: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                   reference_m: np.ndarray | None = None,
+                   axes: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Filter marker trajectories (n, 3) with the chosen filter (:func:`parse_filter`), each
     contiguous run of valid frames on its own (gaps stay NaN; runs too short to filter are
     kept raw).
 
     With ``filter="auto"`` each coordinate is low-passed at its own cut-off: ``cutoffs_hz``
-    (name → (3,) Hz, as :func:`marker_cutoffs` returns) or, without it, the ones
-    :func:`marker_cutoffs` chooses.
+    (name → (3,) Hz, as :func:`marker_cutoffs` returns, for the coordinates along ``axes``) or,
+    without it, the ones :func:`marker_cutoffs` chooses.
 
     The markers are filtered as ``x − reference_m`` and ``reference_m`` (3,) is added back
     (default: the lab origin). Pass a point of the trial, as :func:`joint_targets` does
     (:attr:`gaitlib.io.trial.Trial.reference_point_m`), for a result that does not depend on
-    where the lab put its origin: SSA is not translation-equivariant.
+    where the lab put its origin: SSA is not translation-equivariant. Likewise the coordinates
+    filtered one by one are those along ``axes`` (3, 3), columns in lab coordinates (default:
+    the lab axes; :func:`joint_targets` passes :attr:`~gaitlib.io.trial.Trial.reference_axes`),
+    since neither SSA nor the per-coordinate cut-offs of ``"auto"`` commute with a rotation.
     """
     kind, hz = parse_filter(filter)
     if kind == "none" or not markers:
@@ -116,15 +120,21 @@ def filter_markers(markers: Mapping[str, np.ndarray], *, filter: str | None, rat
     # (its leading components follow the offset of each series), so without this the result
     # would depend on where the lab put its origin (issue 23).
     ref = np.zeros(3) if reference_m is None else np.asarray(reference_m, dtype=np.float64).reshape(3)
+    A = None if axes is None else np.asarray(axes, dtype=np.float64).reshape(3, 3)
     stacked = stacked - ref
+    if A is not None:
+        stacked = stacked @ A
     if kind == "auto":
-        cut = marker_cutoffs(markers, rate_hz=rate_hz) if cutoffs_hz is None else cutoffs_hz
+        cut = (marker_cutoffs({k: stacked[:, i] for i, k in enumerate(markers)}, rate_hz=rate_hz)
+               if cutoffs_hz is None else cutoffs_hz)
         filt = butterworth_filter_columns(stacked, np.stack([np.asarray(cut[k], float) for k in markers]), rate_hz)
     elif kind == "ssa":
         opts = thesis_ssa_at(rate_hz) if ssa is None else dict(ssa)
         filt = ssa_filter_runs(stacked, **opts) if opts else stacked
     else:
         filt = butterworth_filter_runs(stacked, hz, rate_hz)
+    if A is not None:
+        filt = filt @ A.T
     filt = filt + ref
     return {k: filt[:, i] for i, k in enumerate(markers)}
 
@@ -140,6 +150,7 @@ def joint_targets(
     mass_kg: float | None = None,
     height_m: float | None = None,
     reference_m: np.ndarray | None = None,
+    axes: np.ndarray | None = None,
 ) -> tuple[Targets, JointCentres]:
     """Joint centres and segment axes of the trial from filtered markers (Section 4.3.1).
 
@@ -151,8 +162,9 @@ def joint_targets(
     filter : {"ssa", "butterworth:HZ", "auto", "none"}
         Marker filter (thesis: SSA, window 10 samples at 100 Hz — 0.1 s at any rate —, 2
         components, 3 passes; see ``ssa``, whose window is in samples); with ``"auto"`` the
-        cut-offs chosen per marker coordinate (:func:`marker_cutoffs`) are kept in the targets'
-        ``filter_cutoffs_hz``, keyed by the file's marker labels.
+        cut-offs chosen per marker coordinate (:func:`marker_cutoffs`, of the coordinates along
+        ``axes``: the lab's x, y, z when its plates are aligned with them) are kept in the
+        targets' ``filter_cutoffs_hz``, keyed by the file's marker labels.
     lumbar_dz_m : float, optional
         HBM2 only (``trial_template`` builder): height of the lumbar joint J1 above the
         hip-centre midpoint along the pelvis w axis; default the de Leva lower-trunk length
@@ -164,6 +176,9 @@ def joint_targets(
         Point about which the markers are filtered (:func:`filter_markers`); default the
         trial's :attr:`~gaitlib.io.trial.Trial.reference_point_m` (pass the whole trial's for
         a window cut out of it).
+    axes : ndarray, shape (3, 3), optional
+        Axes along which the coordinates are filtered; default the trial's
+        :attr:`~gaitlib.io.trial.Trial.reference_axes`.
 
     Returns
     -------
@@ -173,11 +188,13 @@ def joint_targets(
     resolved = protocol if isinstance(protocol, ResolvedProtocol) else resolve_protocol(trial, protocol)
     ms = resolved.markerset
     raw = {mid: trial.marker(lab) for mid, lab in resolved.label_of.items()}
+    reference_m = trial.reference_point_m if reference_m is None else np.asarray(reference_m, dtype=np.float64)
+    axes = trial.reference_axes if axes is None else np.asarray(axes, dtype=np.float64)
     cutoffs = None
-    if parse_filter(filter)[0] == "auto":
-        cutoffs = marker_cutoffs(raw, rate_hz=trial.marker_rate_hz)
+    if parse_filter(filter)[0] == "auto":  # cut-offs of the coordinates along ``axes``, as filtered
+        cutoffs = marker_cutoffs({k: (v - reference_m) @ axes for k, v in raw.items()}, rate_hz=trial.marker_rate_hz)
     markers = filter_markers(raw, filter=filter, rate_hz=trial.marker_rate_hz, ssa=ssa, cutoffs_hz=cutoffs,
-                             reference_m=trial.reference_point_m if reference_m is None else reference_m)
+                             reference_m=reference_m, axes=axes)
     height = trial.subject.require_height() if height_m is None else float(height_m)
     if resolved.protocol.builder == "trial_template":
         if lumbar_dz_m is None:

@@ -430,12 +430,18 @@ class SplineTrajectory:
     #: the trial rather than the lab origin, so that FITPACK works on small numbers wherever
     #: the origin is), shape ``coordinate_shape``; None: nothing added.
     reference: np.ndarray | None = None
+    #: When the first three flattened coordinates were fitted along other axes (columns, in the
+    #: coordinates of the result), (3, 3): they are turned back with ``x @ axes.T`` before
+    #: :attr:`reference` is added; None: as fitted.
+    axes: np.ndarray | None = None
 
     def _eval(self, t: np.ndarray, nu: int) -> np.ndarray:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         if t.min() < self.t_start_s - 1e-9 or t.max() > self.t_end_s + 1e-9:
             raise ValueError(f"times outside the fitted span [{self.t_start_s}, {self.t_end_s}] s")
         out = np.column_stack([spl(t, nu=nu) for spl in self.splines])
+        if self.axes is not None:
+            out[:, :3] = out[:, :3] @ np.asarray(self.axes, dtype=float).T
         if nu == 0 and self.reference is not None:
             out = out + np.asarray(self.reference, dtype=float).reshape(-1)
         return out.reshape(len(t), *self.coordinate_shape)
