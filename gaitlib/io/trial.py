@@ -201,7 +201,9 @@ class Trial:
     def reference_point_m(self) -> np.ndarray:
         """A point of the trial's own set-up about which positions are filtered and smoothed,
         shape (3,), m: the centre of the plates' corners (a point of the floor in the middle of
-        the plates), or, without plates, the median per lab axis of every marker sample.
+        the plates); the lab origin for a trial without plates, whose floor is the lab's Z = 0
+        by convention (the ground point of :class:`gaitlib.kinetics.inverse_dynamics.IDAResult`,
+        the STA support), so that its results stay those of filtering lab coordinates.
 
         It moves with the trial (markers and plates translated by d: it moves by d), so the
         filters and splines that use it give joint moments that do not depend on where the lab
@@ -210,9 +212,7 @@ class Trial:
         is exactly zero, and results are bit for bit those of filtering lab coordinates."""
         if self.plates:
             return np.mean(np.concatenate([np.asarray(p.corners_m, dtype=np.float64) for p in self.plates]), axis=0)
-        x = np.asarray(self.markers_m, dtype=np.float64).reshape(-1, 3)
-        ok = np.isfinite(x).all(axis=1)
-        return np.median(x[ok], axis=0) if ok.any() else np.zeros(3)
+        return np.zeros(3)
 
     @property
     def reference_axes(self) -> np.ndarray:
