@@ -117,8 +117,8 @@ def test_plate_noise_does_not_pull_the_feet_or_move_the_ankle(trial, res):
     4 N·m on the moments: the thresholds rise to 5 σ (≈ 110 N), no plate-driven foot gets
     Fz < 0, and the plate-driven ankle moments stay near the clean run's; what remains is at
     the strikes and offs, which the 110 N threshold times 10–20 ms later (measured: median
-    0.2 N·m, 99th percentile 36 N·m, worst 59 N·m; before the noise floor: −600 N pulls and
-    50–200 N·m)."""
+    0.2 N·m, 99th percentile 36 N·m, worst 59 N·m; with the floor on the plates but the events
+    still timed at 20 N: worst 105 N·m)."""
     rng = np.random.default_rng(3)
     noisy = tuple(replace(p, force_N=p.force_N + rng.normal(0, 22.0, p.force_N.shape),
                           moment_Nm=p.moment_Nm + rng.normal(0, 4.0, p.moment_Nm.shape)) for p in trial.plates)
@@ -213,3 +213,22 @@ def test_dynamic_consistency_names_the_likely_cause(trial, damage, says):
 def test_a_forced_mass_far_from_the_plates_is_warned_about(trial):
     problems = _disagreements(trial, mass_kg=80.0)
     assert any("1.42 × the plates'" in p and "subject mass" in p for p in problems), problems
+
+
+def test_contact_latch_matches_a_sample_by_sample_loop():
+    """The vectorised hysteresis latch against the obvious loop (on above the threshold, off
+    below half of it, NaN unloaded), on random walks with NaN samples."""
+    def loop(fz, thr):
+        on = np.nan_to_num(fz, nan=-np.inf) > thr
+        keep = np.nan_to_num(fz, nan=-np.inf) > PD.RELEASE_FRACTION * thr
+        out, state = np.zeros(len(fz), dtype=bool), False
+        for k in range(len(fz)):
+            state = on[k] or (state and keep[k])
+            out[k] = state
+        return out
+
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        fz = rng.normal(0, 30, 400).cumsum() / 5 + rng.normal(0, 20, 400)
+        fz[rng.integers(0, 400, 5)] = np.nan
+        assert np.array_equal(PD._loaded(fz, 20.0), loop(fz, 20.0))

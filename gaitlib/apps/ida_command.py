@@ -221,12 +221,9 @@ def _report_parameters(trial, resolved, params: dict) -> None:
 
 
 def run_ida_command(args: argparse.Namespace) -> int:
-    from gaitlib.io.checks import check_subject
     from gaitlib.kinetics.pipeline import run_ida
     from gaitlib.kinetics.plate_agreement import sharing_rmse_table, total_wrench_table
-    from gaitlib.kinetics.plate_driven import plate_weight_kg
-    from gaitlib.kinetics.plates import excluded_plate_windows, plates_loaded
-    from gaitlib.motion.events import support_phases_of
+    from gaitlib.kinetics.plates import plates_loaded
     from gaitlib.motion.markers import parse_filter
     from gaitlib.protocols.protocol import resolve_protocol
 
@@ -297,12 +294,6 @@ def run_ida_command(args: argparse.Namespace) -> int:
         print(f"no events in the file: {len(detected)} detected "
               f"({'hybrid: force plates and foot velocity' if plates_loaded(trial) else 'foot-velocity algorithm'})",
               file=sys.stderr)
-    loaded = plates_loaded(trial)
-    weighed = None
-    if loaded and trial.events:
-        phases = support_phases_of(trial, plate_timed=True)
-        weighed = plate_weight_kg(trial, resolved.feet, phases, excluded=excluded_plate_windows(trial))
-    check_subject(trial, mass_kg=mass, height_m=height, plate_weight=weighed)
     res = run_ida(trial, protocol=resolved.protocol, bsp=args.bsp, filter=args.filter, model=args.model,
                   params=params or None, methods=(sharing,), mass_kg=mass, height_m=height,
                   plate_filter_hz=_positive_option("plate-filter", args.plate_filter))

@@ -37,6 +37,7 @@ import numpy as np
 import pinocchio as pin
 
 from gaitlib.core.errors import GaitlibWarning
+from gaitlib.io.c3d import contiguous_runs
 from gaitlib.io.forceplates import (
     CONTACT_THRESHOLD_MIN_N,
     NOISE_SIGMAS,
@@ -81,14 +82,13 @@ RELEASE_FRACTION = 0.5
 def _loaded(fz: np.ndarray, threshold_N: float) -> np.ndarray:
     """Contact by hysteresis: on above ``threshold_N``, off again below
     ``RELEASE_FRACTION · threshold_N``; NaN samples are unloaded."""
-    on = np.nan_to_num(fz, nan=-np.inf) > threshold_N
-    keep = np.nan_to_num(fz, nan=-np.inf) > RELEASE_FRACTION * threshold_N
-    out = np.zeros(len(fz), dtype=bool)
-    state = False
-    for k in range(len(fz)):  # a simple two-threshold latch; 10⁴ samples per plate
-        state = on[k] or (state and keep[k])
-        out[k] = state
-    return out
+    fz = np.nan_to_num(np.asarray(fz, dtype=float), nan=-np.inf)
+    on = fz > threshold_N
+    release = ~(fz > RELEASE_FRACTION * threshold_N)
+    # a two-threshold latch: each sample takes the state set by the last sample that switched it
+    # (on → True, released → False), False before the first
+    last = np.maximum.accumulate(np.where(on | release, np.arange(len(fz)), -1))
+    return (last >= 0) & on[np.maximum(last, 0)]
 
 
 def _floored(plate: ForcePlate, noise: PlateNoise) -> ForcePlate:
@@ -344,8 +344,6 @@ def share_by_plates(
 
 
 def _warn_partly_on_plate(trial: Trial, t: np.ndarray, partly: Mapping[str, np.ndarray]) -> None:
-    from gaitlib.io.c3d import contiguous_runs
-
     for side, mask in partly.items():
         runs = [(a, b) for a, b in contiguous_runs(mask) if b - a + 1 >= max(int(0.05 * trial.marker_rate_hz), 1)]
         if runs:

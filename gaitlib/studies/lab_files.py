@@ -17,7 +17,6 @@ from pathlib import Path
 from gaitlib.io.trial import Trial, load_trial
 from gaitlib.kinetics.pipeline import TrialIDA, run_ida
 from gaitlib.kinetics.plate_driven import DynamicResidual, plate_weight_kg
-from gaitlib.kinetics.plates import shared_plate_contacts
 from gaitlib.motion.angles import compare_with_pig
 from gaitlib.studies.pig import lab_file_agreement, stride_curves_against_pig
 
@@ -54,7 +53,7 @@ def run_lab_file(path: str | Path, *, name: str | None = None) -> LabFileRun:
     """Run a C3D with Plug-in-Gait outputs through the default chain (plates) and CFP."""
     trial = load_trial(path)
     res = run_ida(trial, methods=("plates", "cfp"))
-    weighed, how = plate_weight_kg(trial, res.protocol.feet, res.phases, excluded=shared_plate_contacts(trial))
+    weighed, how = plate_weight_kg(trial, res.protocol.feet, res.phases, excluded=res.excluded)
     angles = compare_with_pig(trial, res.model, res.motion.q, valid=~res.consistency.undetermined_frames).rows
     return LabFileRun(
         name=name or Path(path).stem, trial=trial, res=res, weighed_kg=weighed, weighed_on=how,
